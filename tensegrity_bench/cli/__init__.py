@@ -1,0 +1,54 @@
+"""The ``tbench`` command line (Typer): one sub-command per module in this package."""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from tensegrity_bench import __version__
+from tensegrity_bench.cli.errors import UserError
+from tensegrity_bench.cli.generate import generate
+
+app = typer.Typer(
+    name="tbench",
+    help="tensegrity_bench: procedural tensegrity robots, locomotion tasks and benchmark suites.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+app.command(name="generate")(generate)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"tbench {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version."),
+) -> None:
+    """tensegrity_bench: procedural tensegrity robots, locomotion tasks and benchmark suites."""
+
+
+def main() -> None:
+    """Console-script entry point: run the app, turning a UserError into one line on stderr."""
+    try:
+        app(standalone_mode=False)
+    except UserError as err:
+        typer.echo(f"error: {err}", err=True)
+        sys.exit(2)
+    except typer.Exit as done:
+        sys.exit(done.exit_code)
+    except typer.Abort:
+        typer.echo("aborted", err=True)
+        sys.exit(130)
+    except Exception as err:  # click's own usage errors
+        import click
+
+        if isinstance(err, click.ClickException):
+            typer.echo(f"error: {err.format_message()}", err=True)
+            sys.exit(err.exit_code)
+        raise

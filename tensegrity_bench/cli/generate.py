@@ -1,0 +1,101 @@
+"""``tbench generate``: build N-bar prism morphologies (MJCF, graph JSON, preview PNG)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from tensegrity_bench.cli.errors import UserError
+from tensegrity_bench.generator.build import GenerationError, write_morphology
+from tensegrity_bench.generator.build import generate as build_morphology
+from tensegrity_bench.generator.spec import MAX_BARS, MIN_BARS, SpecError, load_spec, parse_overrides
+
+
+def _parse_bars(values: list[str]) -> list[int]:
+    out = []
+    for raw in values:
+        for part in raw.split(","):
+            try:
+                bars = int(part.strip())
+            except ValueError:
+                bars = None
+            if bars is None or not MIN_BARS <= bars <= MAX_BARS:
+                raise UserError(f"--bars must be a whole number from {MIN_BARS} to {MAX_BARS}, got {part.strip()!r}")
+            out.append(bars)
+    return out
+
+
+def _check_writable(out: Path) -> None:
+    """Refuse an --out we cannot write to before doing any work (and without leaving anything)."""
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise UserError(f"--out must be a directory, but {probe} is a file")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=probe, prefix=".tbench-write-test-")
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as err:
+        raise UserError(f"--out {out} is not writable ({err.strerror})") from None
+
+
+def generate(
+    bars: Annotated[
+        list[str],
+        typer.Option(
+            "--bars", "-n", help=f"Number of rods, {MIN_BARS}-{MAX_BARS}; repeat or comma-separate for several."
+        ),
+    ] = ["3"],  # noqa: B006 (typer reads it, never mutates it)
+    out: Annotated[Path, typer.Option("--out", "-o", help="Directory to write into (created if needed).")] = Path(
+        "morphologies"
+    ),
+    family: Annotated[str, typer.Option(help="Morphology family spec under generators/.")] = "prism",
+    set_: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Override a spec value, KEY=VALUE (e.g. --set prestress=350); repeatable."),
+    ] = None,
+    preview: Annotated[bool, typer.Option(help="Also write the PNG preview.")] = True,
+) -> None:
+    """Form-find N-bar prism tensegrities and write prismN.xml, prismN.graph.json and prismN.png.
+
+    The same spec always gives the same bytes. Spec defaults live in generators/prism.toml.
+    """
+    counts = _parse_bars(bars)
+    try:
+        overrides = parse_overrides(set_ or [])
+        specs = [load_spec(family, {**overrides, "bars": n}) for n in counts]
+    except SpecError as err:
+        raise UserError(str(err)) from None
+    _check_writable(out)
+    try:
+        morphs = [build_morphology(spec) for spec in specs]
+    except (SpecError, GenerationError) as err:
+        raise UserError(str(err)) from None
+
+    rows = [
+        ("rods / active / passive", lambda s: f"{s['rods']} / {s['active_cables']} / {s['passive_cables']}"),
+        ("directed edges", lambda s: str(s["directed_edges"])),
+        ("mass", lambda s: f"{s['mass_kg']:.1f} kg"),
+        ("cross-cable tension", lambda s: f"{s['passive_tension_N']:.0f} N"),
+        ("ring-cable tension", lambda s: f"{s['active_tension_N']:.1f} N"),
+        ("rod compression", lambda s: f"{s['rod_compression_N']:.0f} N"),
+        ("equilibrium residual", lambda s: f"{s['equilibrium_residual_N']:.1e} N"),
+        ("force-density nullity", lambda s: str(s["force_density_nullity"])),
+        ("resting faces", lambda s: str(s["resting_faces"])),
+        ("gravity sag vs form-found", lambda s: f"{100 * s['home_shape_error']:.1f} %"),
+    ]
+    table = Table(title=f"written to {out}/")
+    table.add_column("")
+    for morph in morphs:
+        write_morphology(morph, out, preview=preview)
+        table.add_column(morph.name, justify="right")
+    for label, cell in rows:
+        table.add_row(label, *(cell(m.summary) for m in morphs))
+    Console().print(table)

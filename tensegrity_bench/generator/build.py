@@ -1,0 +1,205 @@
+"""Generate one morphology: form-find, place on every resting face, settle under gravity, emit files.
+
+``generate(spec)`` returns the MJCF text, the graph dict and a summary; ``write_morphology`` writes
+them (plus a preview PNG) atomically: either every file of the morphology lands or none does.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from tensegrity_bench.generator.formfind import ACTIVE, PASSIVE, FormFound, form_find, min_rod_clearance
+from tensegrity_bench.generator.graph import build_graph
+from tensegrity_bench.generator.mjcf import build_mjcf, nominal_setpoints
+from tensegrity_bench.generator.pose import place_on_face, resting_faces, rod_frames
+from tensegrity_bench.generator.spec import PrismSpec, SpecError
+
+SETTLED_DRIFT = 1e-2  # m, largest end-cap drift over DRIFT_WINDOW accepted as "at rest" after settling
+DRIFT_WINDOW = 1.0  # s
+SETTLE_DAMPING = 5.0  # N*s/m and N*m*s/rad, extra joint damping while the drop's energy drains
+DAMPED_SETTLE = 1.0  # s, length of that damped first part
+QPOS_DECIMALS = 6  # keyframe qpos precision in the MJCF, also applied before it is stored
+
+
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
+class GenerationError(RuntimeError):
+    """The spec form-finds, but the simulated robot does not hold its shape (one-line message)."""
+
+
+@dataclass
+class Morphology:
+    """Everything generated for one spec."""
+
+    spec: PrismSpec
+    form: FormFound
+    xml: str
+    graph: dict[str, Any]
+    rest_qpos: list[np.ndarray]
+    summary: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        """File stem, e.g. ``prism3``."""
+        return f"prism{self.spec.bars}"
+
+
+def cap_positions(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    """(2N, 3) world positions of the end-cap sites ``cap_0 .. cap_{2N-1}``."""
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"cap_{k}") for k in range(2 * (model.nbody - 1))]
+    return data.site_xpos[ids].copy()
+
+
+def _settle(model: mujoco.MjModel, qpos: np.ndarray, setpoints: np.ndarray, seconds: float) -> tuple[np.ndarray, float]:
+    """Settle a placement under gravity at nominal commands; returns (qpos, end-cap drift in m).
+
+    The first DAMPED_SETTLE seconds run with extra joint damping (a numerical device that drains the
+    drop's energy and the rods' free spin); the next ``seconds`` with the model as written, so the
+    pose is an equilibrium of the real model. The drift is how far any end cap then moves in DRIFT_WINDOW
+    seconds (measured on the caps, since a rod's spin about its own axis moves nothing).
+    """
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    data.act[:] = setpoints
+    data.ctrl[:] = setpoints
+    damping = model.dof_damping.copy()
+    model.dof_damping[:] = SETTLE_DAMPING
+    mujoco.mj_step(model, data, round(DAMPED_SETTLE / model.opt.timestep))
+    model.dof_damping[:] = damping
+    mujoco.mj_step(model, data, max(1, round(seconds / model.opt.timestep)))
+    if not np.all(np.isfinite(data.qpos)):
+        raise GenerationError("the robot blew up while settling (non-finite state); raise prestress or lower timestep")
+    settled = data.qpos.copy()
+    before = cap_positions(model, data)
+    mujoco.mj_step(model, data, round(DRIFT_WINDOW / model.opt.timestep))
+    drift = float(np.linalg.norm(cap_positions(model, data) - before, axis=1).max())
+    return settled, drift
+
+
+def generate(spec: PrismSpec) -> Morphology:
+    """Form-find ``spec``, settle it on each resting face and build its MJCF and graph.
+
+    Raises:
+        SpecError: the spec has no valid rest shape (rods too short, rods touching, ...).
+        GenerationError: the simulated shape does not settle.
+    """
+    form = form_find(spec)
+    clearance = min_rod_clearance(form.nodes, spec.bars)
+    if clearance <= 2 * spec.rod_radius:
+        raise SpecError(
+            f"rods touch in the rest shape (axis gap {clearance:.4f} m <= 2 x rod_radius); lower rod_radius"
+        )
+    setpoints = nominal_setpoints(spec, form)
+    if not np.all((setpoints > spec.active_length_min) & (setpoints < spec.active_length_max)):
+        raise SpecError(
+            f"nominal active lengths {np.round(setpoints, 4).tolist()} m fall outside "
+            f"[{spec.active_length_min}, {spec.active_length_max}]; change active_rest_length or the range"
+        )
+    active_tension = float(form.forces[[m.kind == ACTIVE for m in form.members]].max())
+    if active_tension >= spec.servo_force_max:
+        raise SpecError(f"ring tension {active_tension:.1f} N exceeds servo_force_max {spec.servo_force_max} N")
+
+    faces = resting_faces(form.nodes)
+    placements = [place_on_face(form.nodes, normal, spec.cap_radius) for normal in faces]
+    pos0, quat0 = rod_frames(placements[0], spec.bars)
+    model = mujoco.MjModel.from_xml_string(build_mjcf(spec, form, pos0, quat0))
+
+    rest_qpos: list[np.ndarray] = []
+    worst_drift = 0.0
+    for placed in placements:
+        pos, quat = rod_frames(placed, spec.bars)
+        qpos = np.concatenate([np.concatenate([p, q]) for p, q in zip(pos, quat, strict=True)])
+        settled, drift = _settle(model, qpos, setpoints, spec.settle_time)
+        worst_drift = max(worst_drift, drift)
+        rest_qpos.append(np.round(settled, QPOS_DECIMALS))
+    if worst_drift > SETTLED_DRIFT:
+        raise GenerationError(
+            f"the settled robot still moves (an end cap drifts {worst_drift * 1000:.1f} mm in {DRIFT_WINDOW} s, "
+            f"limit {SETTLED_DRIFT * 1000:.0f} mm); raise settle_time or prestress"
+        )
+
+    keyframes = [("home", rest_qpos[0])] + [(f"rest_{k}", q) for k, q in enumerate(rest_qpos)]
+    xml = build_mjcf(spec, form, pos0, quat0, keyframes)
+    morph = Morphology(spec, form, xml, build_graph(spec, form), rest_qpos)
+    morph.summary = _summary(morph, clearance)
+    return morph
+
+
+def _summary(morph: Morphology, clearance: float) -> dict[str, Any]:
+    spec, form = morph.spec, morph.form
+    model = mujoco.MjModel.from_xml_string(morph.xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    mujoco.mj_forward(model, data)
+    caps = cap_positions(model, data)
+    rest_d = np.linalg.norm(form.nodes[:, None] - form.nodes[None], axis=-1)
+    home_d = np.linalg.norm(caps[:, None] - caps[None], axis=-1)
+    off = ~np.eye(len(caps), dtype=bool)
+    kinds = np.array([m.kind for m in form.members])
+    return {
+        "bars": spec.bars,
+        "nodes": 2 * spec.bars,
+        "rods": int(np.sum(kinds == "rod")),
+        "active_cables": int(np.sum(kinds == ACTIVE)),
+        "passive_cables": int(np.sum(kinds == PASSIVE)),
+        "directed_edges": len(morph.graph["edges"]),
+        "mass_kg": float(model.body_mass.sum()),
+        "passive_tension_N": float(form.forces[kinds == PASSIVE].mean()),
+        "active_tension_N": float(form.forces[kinds == ACTIVE].mean()),
+        "rod_compression_N": float(-form.forces[kinds == "rod"].mean()),
+        "equilibrium_residual_N": form.residual,
+        "force_density_nullity": form.fd_nullity,
+        "resting_faces": len(morph.rest_qpos),
+        "rod_clearance_m": clearance,
+        "home_shape_error": float(np.max(np.abs(home_d[off] - rest_d[off]) / rest_d[off])),
+    }
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(tmp, 0o666 & ~_UMASK)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def morphology_files(morph: Morphology, preview: bool = True) -> dict[str, bytes]:
+    """File name -> bytes for a morphology: ``prismN.xml``, ``prismN.graph.json`` and the PNG preview."""
+    files = {
+        f"{morph.name}.xml": morph.xml.encode(),
+        f"{morph.name}.graph.json": (json.dumps(morph.graph, indent=1) + "\n").encode(),
+    }
+    if preview:
+        from tensegrity_bench.generator.preview import preview_png
+
+        files[f"{morph.name}.png"] = preview_png(morph)
+    return files
+
+
+def write_morphology(morph: Morphology, out_dir: Path, preview: bool = True) -> list[Path]:
+    """Write the morphology's files into ``out_dir`` (created if needed); returns their paths.
+
+    Every file is rendered in memory first and each lands by an atomic rename, so a failure leaves
+    no half-written file behind.
+    """
+    files = morphology_files(morph, preview)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, data in files.items():
+        _atomic_write(out_dir / name, data)
+        paths.append(out_dir / name)
+    return paths

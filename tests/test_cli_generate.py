@@ -1,0 +1,97 @@
+"""``tbench generate`` from the command line: outputs, determinism and one-line errors on bad input."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+from tensegrity_bench.cli import main
+from tensegrity_bench.generator.spec import SpecError, load_spec, parse_overrides
+
+
+def run_cli(args: list[str], monkeypatch: pytest.MonkeyPatch) -> int:
+    """Run ``tbench ARGS`` in-process; returns the exit code (0 when main returns normally)."""
+    monkeypatch.setattr(sys, "argv", ["tbench", *args])
+    try:
+        main()
+    except SystemExit as done:
+        return int(done.code or 0)
+    return 0
+
+
+def test_generate_writes_three_files_and_is_byte_identical(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    for out in (a, b):
+        assert run_cli(["generate", "--bars", "3", "--out", str(out)], monkeypatch) == 0
+    names = sorted(p.name for p in a.iterdir())
+    assert names == ["prism3.graph.json", "prism3.png", "prism3.xml"]
+    for name in names:
+        assert (a / name).read_bytes() == (b / name).read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--bars", "2"], "--bars must be a whole number from 3 to 12"),
+        (["--bars", "0"], "--bars must be a whole number from 3 to 12"),
+        (["--bars", "abc"], "--bars must be a whole number from 3 to 12"),
+        (["--bars", "13"], "--bars must be a whole number from 3 to 12"),
+        (["--set", "passive_stiffness=-5"], "passive_stiffness must be > 0"),
+        (["--set", "prestress=abc"], "prestress must be a number"),
+        (["--set", "colour=red"], "unknown spec key 'colour'"),
+        (["--set", "prestress"], "--set takes KEY=VALUE"),
+        (["--family", "nope"], "unknown morphology family 'nope'"),
+    ],
+)
+def test_bad_input_is_one_line_and_writes_nothing(
+    args: list[str], needle: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    code = run_cli(["generate", "--out", str(out), *args], monkeypatch)
+    err = capsys.readouterr().err
+    assert code != 0
+    assert err.count("\n") == 1 and err.startswith("error: ") and needle in err, err
+    assert "Traceback" not in err
+    assert not out.exists()
+
+
+def test_unwritable_out_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    code = run_cli(["generate", "--out", str(blocker / "sub")], monkeypatch)
+    err = capsys.readouterr().err
+    assert code != 0 and err.startswith("error: --out must be a directory") and err.count("\n") == 1
+    assert blocker.read_text() == "not a directory"
+    # /proc refuses new files even for root: the write probe catches it before any work is done.
+    code = run_cli(["generate", "--out", "/proc/tbench-out"], monkeypatch)
+    err = capsys.readouterr().err
+    assert code != 0 and err.startswith("error: --out /proc/tbench-out is not writable") and err.count("\n") == 1
+
+
+def test_infeasible_geometry_is_a_spec_error(monkeypatch: pytest.MonkeyPatch, capsys, tmp_path: Path) -> None:
+    code = run_cli(
+        ["generate", "--bars", "12", "--set", "lateral_width=1.37", "--out", str(tmp_path / "o")], monkeypatch
+    )
+    err = capsys.readouterr().err
+    assert code != 0 and "lateral_width" in err and err.count("\n") == 1
+
+
+def test_spec_overrides_and_precedence() -> None:
+    assert load_spec().bars == 3
+    assert load_spec(overrides={"bars": 8}).prestress == 400.0  # by_bars table
+    assert load_spec(overrides={"bars": "8", "prestress": "350"}).prestress == 350.0  # the call wins
+    assert load_spec(overrides={"friction": "0.8,0.01,0.0001"}).friction == (0.8, 0.01, 0.0001)
+    assert parse_overrides(["a=1", " b = 2 "]) == {"a": "1", "b": "2"}
+    with pytest.raises(SpecError, match="active_length_min must be < active_length_max"):
+        load_spec(overrides={"active_length_min": 0.9})
+    with pytest.raises(SpecError, match="bars must be a whole number"):
+        load_spec(overrides={"bars": 2.5})
+
+
+def test_help_on_every_command(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    assert run_cli(["--help"], monkeypatch) == 0
+    assert "generate" in capsys.readouterr().out
+    assert run_cli(["generate", "--help"], monkeypatch) == 0
+    assert "--bars" in capsys.readouterr().out

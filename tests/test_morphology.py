@@ -1,0 +1,137 @@
+"""Generated MJCF: loads, is named as documented, and holds its prestressed rest pose under gravity."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from tensegrity_bench.generator.build import Morphology, cap_positions, morphology_files
+from tensegrity_bench.generator.formfind import min_rod_clearance
+
+from .conftest import morphology
+
+ROOT = Path(__file__).resolve().parents[1]
+HOLD_SECONDS = 5.0
+SHAPE_TOLERANCE = 0.03  # relative change of any pairwise end-cap distance while held at home
+CONTACT_SOFTNESS = 0.002  # m, penetration MuJoCo's soft contacts allow between touching geoms
+
+
+def _load(morph: Morphology) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    model = mujoco.MjModel.from_xml_string(morph.xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+def test_counts_and_names(morph: Morphology) -> None:
+    n = morph.spec.bars
+    model, _ = _load(morph)
+    assert model.njnt == n and all(model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE for j in range(n))
+    assert model.ntendon == 3 * n
+    assert model.nu == 2 * n
+    for i in range(n):
+        assert model.body(f"rod_{i}").id > 0 and model.geom(f"rod_{i}").id >= 0
+    for k in range(2 * n):
+        assert model.site(f"cap_{k}").id >= 0 and model.geom(f"cap_{k}").id >= 0
+    for name in ("home", *(f"rest_{k}" for k in range(len(morph.rest_qpos)))):
+        assert model.key(name).id >= 0
+    assert model.opt.timestep == pytest.approx(0.001)
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert float(model.body_mass.sum()) == pytest.approx(4.0 * n)
+
+
+def test_cables_only_pull(morph: Morphology) -> None:
+    model, _ = _load(morph)
+    for t in range(model.ntendon):
+        low, high = model.tendon_lengthspring[t]
+        if model.tendon_stiffness[t] > 0:
+            assert low == 0 and high > 0, "passive cable needs a dead band below its rest length"
+    for a in range(model.nu):
+        assert model.actuator_forcelimited[a]
+        assert model.actuator_forcerange[a][1] == 0, "an active cable must never push"
+        assert model.actuator_ctrlrange[a].tolist() == pytest.approx([0.1, 0.8])
+
+
+def test_holds_prestressed_rest_pose_under_gravity(morph: Morphology) -> None:
+    model, data = _load(morph)
+    n = morph.spec.bars
+    home = cap_positions(model, data)
+    rest_d = np.linalg.norm(home[:, None] - home[None], axis=-1)
+    off = ~np.eye(2 * n, dtype=bool)
+    passive = model.tendon_stiffness > 0
+    steps = round(HOLD_SECONDS / model.opt.timestep)
+    for _ in range(steps // 50):
+        mujoco.mj_step(model, data, 50)
+        assert np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))
+        caps = cap_positions(model, data)
+        d = np.linalg.norm(caps[:, None] - caps[None], axis=-1)
+        assert np.max(np.abs(d[off] - rest_d[off]) / rest_d[off]) < SHAPE_TOLERANCE
+        assert np.all(data.ten_length[passive] > model.tendon_lengthspring[passive, 1]), "slack passive cable"
+        assert np.all(data.actuator_force < 0), "slack active cable"
+        assert caps[:, 2].min() > morph.spec.cap_radius - 0.01, "an end cap sank into the ground"
+        assert min_rod_clearance(caps, n) > 2 * morph.spec.rod_radius - CONTACT_SOFTNESS, "rods interpenetrate"
+    assert int(data.warning.number.sum()) == 0
+
+
+def test_every_resting_pose_is_at_rest_on_the_ground() -> None:
+    morph = morphology(3)
+    model = mujoco.MjModel.from_xml_string(morph.xml)
+    data = mujoco.MjData(model)
+    for k in range(len(morph.rest_qpos)):
+        mujoco.mj_resetDataKeyframe(model, data, model.key(f"rest_{k}").id)
+        mujoco.mj_forward(model, data)
+        before = cap_positions(model, data)
+        mujoco.mj_step(model, data, 500)
+        assert np.linalg.norm(cap_positions(model, data) - before, axis=1).max() < 0.01
+        assert data.ncon >= 3
+
+
+def test_graph_matches_mjcf(morph: Morphology) -> None:
+    n = morph.spec.bars
+    graph = morph.graph
+    model, _ = _load(morph)
+    assert graph["bars"] == n and len(graph["nodes"]) == 2 * n
+    edges = graph["edges"]
+    assert len(edges) == 8 * n
+    kinds = [e["type"] for e in edges]
+    assert kinds.count("rod") == 2 * n and kinds.count("passive") == 2 * n and kinds.count("active") == 4 * n
+    directed = {(e["src"], e["dst"]) for e in edges}
+    assert all((d, s) in directed for s, d in directed), "every member is two directed edges"
+    assert graph["edge_index"] == [[e["src"] for e in edges], [e["dst"] for e in edges]]
+    # Every active edge names an actuator that drives a tendon between the same two end caps.
+    for e in edges:
+        if e["type"] != "active":
+            assert "actuator" not in e
+            continue
+        act = model.actuator(e["actuator"])
+        tendon = act.trnid[0]
+        adr = model.tendon_adr[tendon]
+        sites = {model.site(int(model.wrap_objid[adr + w])).name for w in range(model.tendon_num[tendon])}
+        assert sites == {f"cap_{e['src']}", f"cap_{e['dst']}"}
+    assert graph["actuators"] == [model.actuator(a).name for a in range(model.nu)]
+    assert [edges[i]["actuator"] for i in graph["active_edges"]] == graph["actuators"]
+
+
+def test_generation_is_deterministic() -> None:
+    from tensegrity_bench.generator.build import generate
+    from tensegrity_bench.generator.spec import load_spec
+
+    again = generate(load_spec(overrides={"bars": 3}))
+    assert again.xml == morphology(3).xml
+    assert again.graph == morphology(3).graph
+
+
+@pytest.mark.parametrize("bars", [3, 4, 5])
+def test_committed_morphologies_match_the_generator(bars: int) -> None:
+    files = morphology_files(morphology(bars), preview=False)
+    for name, data in files.items():
+        committed = ROOT / "morphologies" / name
+        assert committed.read_bytes() == data, f"{committed} is stale: run `make morphologies`"
+    assert (ROOT / "morphologies" / f"prism{bars}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    json.loads((ROOT / "morphologies" / f"prism{bars}.graph.json").read_text())
