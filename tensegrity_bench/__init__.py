@@ -8,3 +8,5 @@ try:
     __version__ = version("tensegrity-bench")
 except PackageNotFoundError:  # running from a source tree without an install
     __version__ = "0.0.0+source"
+
+from tensegrity_bench import envs as _envs  # noqa: F401  (registers the gymnasium ids)

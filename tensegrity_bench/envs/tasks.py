@@ -1,0 +1,145 @@
+"""Tasks: reset of the goal, the task vector in the observation, and the paper's rewards.
+
+Rewards (paper Sec. IV-C, lambda_1 = lambda_2 = lambda_turn = 50, lambda_c = 0.01):
+
+* tracking: d_tr = unit(p_target - p0), d_a = d_tr . (p - p0), d_b = |d_tr x (p - p0)|,
+  P = lambda_1 d_a exp(-d_b^2 / (2 sigma^2)) - lambda_2 |p - p_target|, r = P(p_t+1) - P(p_t) - c;
+* turning (d = +1 CCW, -1 CW): P = -lambda_turn |p - p0|^2, r = d (psi_t+1 - psi_t) + P(p_t+1) - P(p_t) - c;
+* control cost c = lambda_c sum_i (a_i - l0_i)^2, a_i the commanded length, l0_i the nominal one.
+
+A task is registered with :func:`register_task` so user packages can add their own.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+LAMBDA_1 = 50.0  # tracking progress weight (paper Sec. IV-C)
+LAMBDA_2 = 50.0  # tracking distance weight (paper Sec. IV-C)
+LAMBDA_TURN = 50.0  # turning drift weight (paper Sec. IV-C)
+LAMBDA_C = 0.01  # control cost weight, 1/m^2 (paper Sec. IV-C)
+SIGMA_TR = 0.15  # m, lateral tolerance of the tracking potential (authors' code)
+MAX_OFFSET = math.radians(30.0)  # waypoint offset bound |delta psi| (authors' code)
+TARGET_DISTANCE = 3.0  # m, waypoint distance from the start (our choice: beyond 10 s of rolling)
+TRACK_UNIT_BEYOND = 1.0  # m, tracking vector is a unit direction beyond this distance (authors' code)
+TASK_DIM = 2  # length of every task vector
+
+
+class Task:
+    """Goal sampling, task vector and reward of one locomotion primitive."""
+
+    name: str = ""
+
+    def reset(self, rng: np.random.Generator, start_xy: np.ndarray, yaw: float, options: dict[str, Any]) -> None:
+        """Draw this episode's goal from ``rng`` (``options`` may pin it)."""
+        self.start_xy = start_xy.copy()
+
+    def task_vector(self, com_xy: np.ndarray) -> np.ndarray:
+        """The task part of the observation (length TASK_DIM)."""
+        raise NotImplementedError
+
+    def reward_task(self, com_before: np.ndarray, com_after: np.ndarray, yaw_before: float, yaw_after: float) -> float:
+        """Task reward of one control step, before the control cost."""
+        raise NotImplementedError
+
+    def info(self) -> dict[str, Any]:
+        """Task quantities to report in ``info``."""
+        return {}
+
+
+TASKS: dict[str, Callable[[], Task]] = {}
+
+
+def register_task(name: str) -> Callable[[Callable[[], Task]], Callable[[], Task]]:
+    """Decorator: register a Task factory under ``name`` (e.g. ``"tracking"``)."""
+
+    def wrap(factory: Callable[[], Task]) -> Callable[[], Task]:
+        if name in TASKS:
+            raise ValueError(f"task {name!r} is already registered")
+        TASKS[name] = factory
+        return factory
+
+    return wrap
+
+
+def make_task(name: str) -> Task:
+    """A fresh Task by registered name."""
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; known: {', '.join(sorted(TASKS))}")
+    return TASKS[name]()
+
+
+def control_cost(lengths: np.ndarray, nominal: np.ndarray) -> float:
+    """lambda_c * sum_i (a_i - l0_i)^2 with lengths in m."""
+    return LAMBDA_C * float(np.sum((lengths - nominal) ** 2))
+
+
+@register_task("tracking")
+class Tracking(Task):
+    """Roll to a waypoint at offset |delta psi| <= 30 deg from the initial heading, 3 m away."""
+
+    name = "tracking"
+
+    def reset(self, rng: np.random.Generator, start_xy: np.ndarray, yaw: float, options: dict[str, Any]) -> None:
+        super().reset(rng, start_xy, yaw, options)
+        offset = float(options.get("offset", rng.uniform(-MAX_OFFSET, MAX_OFFSET)))
+        distance = float(options.get("distance", TARGET_DISTANCE))
+        self.offset = offset
+        self.target_xy = start_xy + distance * np.array([math.cos(yaw + offset), math.sin(yaw + offset)])
+        self.direction = (self.target_xy - start_xy) / np.linalg.norm(self.target_xy - start_xy)
+
+    def potential(self, p: np.ndarray) -> float:
+        """P_tr(p) of the paper."""
+        rel = p - self.start_xy
+        along = float(self.direction @ rel)
+        lateral = abs(float(self.direction[0] * rel[1] - self.direction[1] * rel[0]))
+        return LAMBDA_1 * along * math.exp(-(lateral**2) / (2 * SIGMA_TR**2)) - LAMBDA_2 * float(
+            np.linalg.norm(p - self.target_xy)
+        )
+
+    def task_vector(self, com_xy: np.ndarray) -> np.ndarray:
+        vec = self.target_xy - com_xy
+        dist = float(np.linalg.norm(vec))
+        return vec / dist if dist > TRACK_UNIT_BEYOND else vec
+
+    def reward_task(self, com_before: np.ndarray, com_after: np.ndarray, yaw_before: float, yaw_after: float) -> float:
+        return self.potential(com_after) - self.potential(com_before)
+
+    def info(self) -> dict[str, Any]:
+        return {"target_xy": self.target_xy.copy(), "target_offset": self.offset}
+
+
+class Turning(Task):
+    """Turn in place: yaw change in the chosen direction, penalised for leaving the start."""
+
+    direction: float = 1.0
+
+    def potential(self, p: np.ndarray) -> float:
+        """P_turn(p) of the paper."""
+        return -LAMBDA_TURN * float(np.sum((p - self.start_xy) ** 2))
+
+    def task_vector(self, com_xy: np.ndarray) -> np.ndarray:
+        return np.array([self.direction, 0.0])
+
+    def reward_task(self, com_before: np.ndarray, com_after: np.ndarray, yaw_before: float, yaw_after: float) -> float:
+        return self.direction * (yaw_after - yaw_before) + self.potential(com_after) - self.potential(com_before)
+
+
+@register_task("turn-ccw")
+class TurnCCW(Turning):
+    """Counter-clockwise in-place turning (d = +1)."""
+
+    name = "turn-ccw"
+    direction = 1.0
+
+
+@register_task("turn-cw")
+class TurnCW(Turning):
+    """Clockwise in-place turning (d = -1)."""
+
+    name = "turn-cw"
+    direction = -1.0

@@ -1,0 +1,156 @@
+"""TensegrityEnv: a Gymnasium env for one task on one generated morphology.
+
+Version history:
+    v0: initial release. 50 Hz control (20 x 1 ms physics steps), actions in [-1, 1] mapped onto
+        commanded active lengths [0.1, 0.8] m and low-pass filtered by the actuator (first order,
+        tau from the spec); reset to a random settled resting face at a random heading; the
+        paper's rewards (see :mod:`tensegrity_bench.envs.tasks`).
+
+Observations:
+    ``flat``: float32 [caps - centroid (2N x 3, m), cap velocities (2N x 3, m/s), task vector (2)].
+    ``graph``: Dict(``nodes`` [2N, 8] = cap position rel. centroid, velocity, task vector broadcast;
+    ``edges`` [8N, 4] = cap-to-cap distance, one-hot edge type (rod, passive, active)). The static
+    graph is on the env: ``edge_index`` [2, 8N], ``edge_type`` [8N], ``active_edges`` [2N] (edge
+    id of each actuator, in action order).
+
+Episodes end by the time limit that ``gymnasium.make`` adds (500 steps = 10 s); they terminate
+early only on a real failure (non-finite state, blow-up), named in ``info["failure"]``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from tensegrity_bench.envs.robot import Robot
+from tensegrity_bench.envs.tasks import TASK_DIM, Task, control_cost, make_task
+from tensegrity_bench.generator.graph import EDGE_TYPES, edge_arrays
+from tensegrity_bench.morphology import load_morphology
+
+EPISODE_STEPS = 500  # 10 s at 50 Hz (our choice; the paper does not state its episode length)
+RESET_SETTLE_STEPS = 5  # control steps at nominal commands after placing the robot
+BLOW_UP_SPEED = 100.0  # m/s or rad/s: any joint velocity beyond this is a simulation failure
+NODE_DIM = 6 + TASK_DIM
+EDGE_DIM = 1 + len(EDGE_TYPES)
+
+
+class TensegrityEnv(gym.Env[Any, np.ndarray]):
+    """A locomotion task on an N-bar prism tensegrity (see module docstring)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}  # noqa: RUF012 (gymnasium's API)
+
+    def __init__(
+        self,
+        task: str = "tracking",
+        bars: int = 3,
+        obs_mode: str = "flat",
+        render_mode: str | None = None,
+        spec_overrides: dict[str, Any] | None = None,
+        width: int = 640,
+        height: int = 480,
+    ) -> None:
+        if obs_mode not in ("flat", "graph"):
+            raise ValueError(f"obs_mode must be 'flat' or 'graph', got {obs_mode!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.task: Task = make_task(task)
+        self.morphology = load_morphology(bars, tuple(sorted((spec_overrides or {}).items())))
+        self.robot = Robot(self.morphology)
+        self.bars = bars
+        self.obs_mode = obs_mode
+        self.render_mode = render_mode
+        self._size = (width, height)
+        self._renderer: Any = None
+        self.edge_index, self.edge_type, self.active_edges = edge_arrays(self.morphology.graph)
+        self._edge_onehot = np.eye(len(EDGE_TYPES), dtype=np.float32)[self.edge_type]
+
+        n_caps, n_act = self.robot.n_caps, self.robot.n_act
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
+        if obs_mode == "flat":
+            self.observation_space = spaces.Box(-np.inf, np.inf, shape=(6 * n_caps + TASK_DIM,), dtype=np.float32)
+        else:
+            self.observation_space = spaces.Dict(
+                {
+                    "nodes": spaces.Box(-np.inf, np.inf, shape=(n_caps, NODE_DIM), dtype=np.float32),
+                    "edges": spaces.Box(-np.inf, np.inf, shape=(self.edge_index.shape[1], EDGE_DIM), dtype=np.float32),
+                }
+            )
+        self._yaw = 0.0
+
+    # --- observation -------------------------------------------------------------------------
+    def _observe(self) -> Any:
+        caps = self.robot.caps()
+        rel = caps - caps.mean(axis=0)
+        vel = self.robot.cap_velocities()
+        task = self.task.task_vector(self.robot.com_xy())
+        if self.obs_mode == "flat":
+            return np.concatenate([rel.ravel(), vel.ravel(), task]).astype(np.float32)
+        nodes = np.concatenate([rel, vel, np.broadcast_to(task, (len(caps), TASK_DIM))], axis=1)
+        src, dst = self.edge_index
+        dist = np.linalg.norm(caps[dst] - caps[src], axis=1, keepdims=True)
+        return {
+            "nodes": nodes.astype(np.float32),
+            "edges": np.concatenate([dist.astype(np.float32), self._edge_onehot], axis=1),
+        }
+
+    def _zero_obs(self) -> Any:
+        if self.obs_mode == "flat":
+            return np.zeros(self.observation_space.shape, dtype=np.float32)
+        return {k: np.zeros(s.shape, dtype=np.float32) for k, s in self.observation_space.spaces.items()}
+
+    # --- gymnasium API -----------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        """Random resting face and heading from the episode RNG; ``options`` may pin the task goal."""
+        super().reset(seed=seed)
+        self.robot.reset(self.np_random, RESET_SETTLE_STEPS)
+        self._yaw = self.robot.yaw()
+        self.task.reset(self.np_random, self.robot.com_xy(), self._yaw, options or {})
+        info = {
+            "com_xy": self.robot.com_xy(),
+            "start_xy": self.task.start_xy.copy(),
+            "yaw": self._yaw,
+            **self.task.info(),
+        }
+        return self._observe(), info
+
+    def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Command lengths for one 20 ms control step; reward = reward_task - reward_ctrl."""
+        lengths = self.robot.command_lengths(action)
+        com_before, yaw_before = self.robot.com_xy(), self._yaw
+        self.robot.step(lengths)
+        info: dict[str, Any] = {"cmd_length": lengths, "start_xy": self.task.start_xy.copy(), **self.task.info()}
+        failure = None
+        if not self.robot.is_finite():
+            failure = "non-finite state"
+        elif np.abs(self.robot.data.qvel).max() > BLOW_UP_SPEED:
+            failure = "blow-up"
+        if failure is not None:
+            info.update(failure=failure, com_xy=com_before, yaw=yaw_before, reward_task=0.0, reward_ctrl=0.0)
+            return self._zero_obs(), 0.0, True, False, info
+        com_after = self.robot.com_xy()
+        yaw_raw = self.robot.yaw()
+        self._yaw = yaw_before + math.remainder(yaw_raw - yaw_before, math.tau)  # unwrap
+        r_task = self.task.reward_task(com_before, com_after, yaw_before, self._yaw)
+        r_ctrl = control_cost(lengths, self.robot.nominal_length)
+        info.update(com_xy=com_after, yaw=self._yaw, reward_task=r_task, reward_ctrl=r_ctrl)
+        return self._observe(), r_task - r_ctrl, False, False, info
+
+    def render(self) -> np.ndarray | None:
+        """An RGB frame from the ``track`` camera (needs an offscreen GL: MUJOCO_GL=egl or osmesa)."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            import mujoco
+
+            self._renderer = mujoco.Renderer(self.robot.model, height=self._size[1], width=self._size[0])
+        self._renderer.update_scene(self.robot.data, camera="track")
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,55 @@
+"""Load a generated morphology (MJCF + graph) by bar count, generating and caching it on first use.
+
+Canonical models are regenerated from the family spec, so a user-built N works exactly like 3, 4
+and 5. Generation settles every resting pose (seconds of simulation), so the result is cached on
+disk under ``$TBENCH_CACHE`` (default ``~/.cache/tensegrity_bench``), keyed by a hash of the spec.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from tensegrity_bench import __version__
+from tensegrity_bench.generator.build import generate, write_morphology
+from tensegrity_bench.generator.spec import PrismSpec, load_spec
+
+
+@dataclass(frozen=True)
+class LoadedMorphology:
+    """MJCF text, graph dict and spec of one morphology."""
+
+    spec: PrismSpec
+    xml: str
+    graph: dict[str, Any]
+
+
+def cache_dir() -> Path:
+    """Where generated morphologies are cached."""
+    return Path(os.environ.get("TBENCH_CACHE", Path.home() / ".cache" / "tensegrity_bench"))
+
+
+def _key(spec: PrismSpec) -> str:
+    text = json.dumps({"spec": dataclasses.asdict(spec), "version": __version__}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@functools.cache
+def load_morphology(bars: int, overrides: tuple[tuple[str, Any], ...] = ()) -> LoadedMorphology:
+    """The morphology for ``bars`` rods (family defaults plus ``overrides``), from cache or generated."""
+    spec = load_spec("prism", {**dict(overrides), "bars": bars})
+    folder = cache_dir() / f"prism{bars}-{_key(spec)}"
+    xml_path, graph_path = folder / f"prism{bars}.xml", folder / f"prism{bars}.graph.json"
+    if not (xml_path.is_file() and graph_path.is_file()):
+        try:
+            write_morphology(generate(spec), folder, preview=False)
+        except OSError:  # read-only home: use it from memory
+            morph = generate(spec)
+            return LoadedMorphology(spec, morph.xml, morph.graph)
+    return LoadedMorphology(spec, xml_path.read_text(), json.loads(graph_path.read_text()))

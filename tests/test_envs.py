@@ -1,0 +1,137 @@
+"""Task envs: API checkers, determinism, finite random rollouts and the paper's rewards from info."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+
+import tensegrity_bench  # noqa: F401  (registers the ids)
+from tensegrity_bench.envs import ENV_IDS
+from tensegrity_bench.envs.tasks import LAMBDA_1, LAMBDA_2, LAMBDA_C, LAMBDA_TURN, SIGMA_TR
+
+CASES = [(env_id, bars, mode) for env_id in ENV_IDS for bars in (3, 5) for mode in ("flat", "graph")]
+
+
+@pytest.mark.parametrize(("env_id", "bars", "obs_mode"), CASES)
+def test_gymnasium_and_sb3_checkers(env_id: str, bars: int, obs_mode: str) -> None:
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(env_id, bars=bars, obs_mode=obs_mode)
+    gym_check_env(env.unwrapped, skip_render_check=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an SB3 warning about the spaces is a failure here ...
+        # ... except SB3's advice to flatten 2-D arrays, which is what the graph mode is for.
+        warnings.filterwarnings("ignore", message=".*unconventional shape.*")
+        sb3_check_env(env.unwrapped, warn=True, skip_render_check=True)
+    env.close()
+
+
+def test_module_prefix_makes_without_an_import() -> None:
+    env = gym.make("tensegrity_bench:tbench/TurnCW-v0", bars=4)
+    assert env.spec is not None and env.spec.max_episode_steps == 500
+    env.close()
+
+
+def _rollout(env_id: str, seed: int, steps: int, **kwargs) -> tuple[list[np.ndarray], list[float]]:
+    env = gym.make(env_id, **kwargs)
+    obs, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    observations, rewards = [obs], []
+    for _ in range(steps):
+        obs, reward, *_ = env.step(env.action_space.sample())
+        observations.append(obs)
+        rewards.append(reward)
+    env.close()
+    return observations, rewards
+
+
+def test_same_seed_same_rollout() -> None:
+    a = _rollout("tbench/Tracking-v0", 7, 60, bars=3)
+    b = _rollout("tbench/Tracking-v0", 7, 60, bars=3)
+    c = _rollout("tbench/Tracking-v0", 8, 60, bars=3)
+    assert all(np.array_equal(x, y) for x, y in zip(a[0], b[0], strict=True)) and a[1] == b[1]
+    assert not np.array_equal(a[0][0], c[0][0])
+
+
+@pytest.mark.parametrize("bars", [3, 4, 5])
+def test_random_actions_stay_finite_without_warnings(bars: int) -> None:
+    env = gym.make("tbench/Tracking-v0", bars=bars, max_episode_steps=1000)
+    env.reset(seed=bars)
+    env.action_space.seed(bars)
+    for _ in range(1000):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert np.all(np.isfinite(obs)) and math.isfinite(reward)
+        assert not terminated, info.get("failure")
+    assert int(env.unwrapped.robot.data.warning.number.sum()) == 0
+    assert truncated
+    env.close()
+
+
+def _tracking_potential(p: np.ndarray, p0: np.ndarray, target: np.ndarray) -> float:
+    d_tr = (target - p0) / np.linalg.norm(target - p0)
+    rel = p - p0
+    d_a = d_tr @ rel
+    d_b = abs(np.cross(d_tr, rel))
+    return LAMBDA_1 * d_a * math.exp(-(d_b**2) / (2 * SIGMA_TR**2)) - LAMBDA_2 * np.linalg.norm(p - target)
+
+
+@pytest.mark.parametrize("env_id", list(ENV_IDS))
+def test_rewards_match_the_paper_formulas(env_id: str) -> None:
+    env = gym.make(env_id, bars=3)
+    _, info = env.reset(seed=3)
+    nominal = env.unwrapped.robot.nominal_length
+    env.action_space.seed(3)
+    com, yaw = info["com_xy"], info["yaw"]
+    for _ in range(150):
+        _, reward, _, _, info = env.step(env.action_space.sample())
+        p0, p = info["start_xy"], info["com_xy"]
+        cost = LAMBDA_C * float(np.sum((info["cmd_length"] - nominal) ** 2))
+        if env_id == "tbench/Tracking-v0":
+            task = _tracking_potential(p, p0, info["target_xy"]) - _tracking_potential(com, p0, info["target_xy"])
+        else:
+            d = 1.0 if env_id == "tbench/TurnCCW-v0" else -1.0
+            drift = -LAMBDA_TURN * np.sum((p - p0) ** 2) + LAMBDA_TURN * np.sum((com - p0) ** 2)
+            task = d * (info["yaw"] - yaw) + drift
+        assert info["reward_ctrl"] == pytest.approx(cost, rel=1e-9, abs=1e-12)
+        assert info["reward_task"] == pytest.approx(task, rel=1e-9, abs=1e-9)
+        assert reward == pytest.approx(info["reward_task"] - info["reward_ctrl"], rel=1e-12, abs=1e-12)
+        assert np.all((info["cmd_length"] >= 0.1) & (info["cmd_length"] <= 0.8))
+        com, yaw = p, info["yaw"]
+    env.close()
+
+
+def test_action_maps_linearly_onto_the_length_range() -> None:
+    env = gym.make("tbench/Tracking-v0", bars=3)
+    env.reset(seed=0)
+    robot = env.unwrapped.robot
+    assert robot.command_lengths(-np.ones(6)) == pytest.approx(np.full(6, 0.1))
+    assert robot.command_lengths(np.ones(6)) == pytest.approx(np.full(6, 0.8))
+    assert robot.command_lengths(np.zeros(6)) == pytest.approx(np.full(6, 0.45))
+    env.close()
+
+
+def test_graph_contract_is_the_same_for_every_bar_count() -> None:
+    for bars in (3, 4, 5):
+        env = gym.make("tbench/Tracking-v0", bars=bars, obs_mode="graph")
+        obs, _ = env.reset(seed=0)
+        u = env.unwrapped
+        assert obs["nodes"].shape == (2 * bars, 8) and obs["edges"].shape == (8 * bars, 4)
+        assert u.edge_index.shape == (2, 8 * bars) and u.active_edges.shape == (2 * bars,)
+        assert np.all(u.edge_type[u.active_edges] == 2)
+        env.close()
+
+
+def test_unmodified_sb3_sac_trains_on_tracking() -> None:
+    from stable_baselines3 import SAC
+
+    env = gym.make("tbench/Tracking-v0", bars=3)
+    model = SAC("MlpPolicy", env, learning_starts=64, batch_size=32, seed=0, verbose=0)
+    model.learn(total_timesteps=200)
+    action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
+    assert action.shape == (6,) and np.all(np.abs(action) <= 1)
+    env.close()
