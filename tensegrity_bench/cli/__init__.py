@@ -7,6 +7,7 @@ import sys
 import typer
 
 from tensegrity_bench import __version__
+from tensegrity_bench.cli.bench import bench_env
 from tensegrity_bench.cli.errors import UserError
 from tensegrity_bench.cli.generate import generate
 
@@ -18,6 +19,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.command(name="generate")(generate)
+app.command(name="bench-env")(bench_env)
 
 
 def _version(value: bool) -> None:

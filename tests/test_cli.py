@@ -95,3 +95,14 @@ def test_help_on_every_command(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     assert "generate" in capsys.readouterr().out
     assert run_cli(["generate", "--help"], monkeypatch) == 0
     assert "--bars" in capsys.readouterr().out
+
+
+def test_bench_env_prints_ratio_json(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    import json
+
+    assert run_cli(["bench-env", "--bars", "3", "--steps", "5", "--rounds", "1", "--json"], monkeypatch) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert {r["obs_mode"] for r in rows} == {"flat", "graph"}
+    assert all(r["raw_steps_per_s"] > 0 and r["env_steps_per_s"] > 0 for r in rows)
+    assert run_cli(["bench-env", "--env", "tbench/Nope-v0"], monkeypatch) == 2
+    assert capsys.readouterr().err.startswith("error: --env must be one of")
