@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 # CPU build of PyTorch (the machine's wheel); the package itself only asks for a version range.
 TORCH_PIN := torch==2.13.0
 
-.PHONY: setup demo test lint morphologies clean
+.PHONY: setup gl demo test morphologies clean
 
 $(BIN)/tbench: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -14,7 +14,14 @@ $(BIN)/tbench: pyproject.toml
 	$(BIN)/pip install -q -e '.[dev]'
 	touch $@
 
-setup: $(BIN)/tbench
+setup: $(BIN)/tbench gl
+
+# Offscreen rendering (MUJOCO_GL=egl, or osmesa) needs Mesa's EGL and GL; install them if absent.
+gl:
+	@if ldconfig -p | grep -q 'libEGL.so.1' && ldconfig -p | grep -q 'libGL.so.1'; then :; \
+	elif command -v apt-get >/dev/null; then \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libgl1 libegl-mesa0 libosmesa6; \
+	else echo "warning: no EGL/GL found and no apt-get: rendering tests will fail" >&2; fi
 
 demo: setup
 	$(BIN)/tbench generate --bars 3 --out runs/demo

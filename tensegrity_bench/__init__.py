@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import os
 from importlib.metadata import PackageNotFoundError, version
+
+# Headless machines have no window system: let MuJoCo's offscreen renderer use EGL unless the user
+# chose a backend (osmesa, glfw, egl). MuJoCo reads this once, when it is first imported.
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
 
 try:
     __version__ = version("tensegrity-bench")

@@ -2,7 +2,8 @@
 
 Canonical models are regenerated from the family spec, so a user-built N works exactly like 3, 4
 and 5. Generation settles every resting pose (seconds of simulation), so the result is cached on
-disk under ``$TBENCH_CACHE`` (default ``~/.cache/tensegrity_bench``), keyed by a hash of the spec.
+disk under ``$TBENCH_CACHE`` (default ``~/.cache/tensegrity_bench``), keyed by a hash of the spec
+and of the generator's source.
 """
 
 from __future__ import annotations
@@ -16,7 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from tensegrity_bench import __version__
 from tensegrity_bench.generator.build import generate, write_morphology
 from tensegrity_bench.generator.spec import PrismSpec, load_spec
 
@@ -35,8 +35,17 @@ def cache_dir() -> Path:
     return Path(os.environ.get("TBENCH_CACHE", Path.home() / ".cache" / "tensegrity_bench"))
 
 
+@functools.cache
+def _generator_digest() -> str:
+    """Hash of the generator's source: any change to it invalidates every cached model."""
+    digest = hashlib.sha256()
+    for path in sorted((Path(__file__).parent / "generator").glob("*.py")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
 def _key(spec: PrismSpec) -> str:
-    text = json.dumps({"spec": dataclasses.asdict(spec), "version": __version__}, sort_keys=True)
+    text = json.dumps({"spec": dataclasses.asdict(spec), "generator": _generator_digest()}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -135,3 +135,17 @@ def test_unmodified_sb3_sac_trains_on_tracking() -> None:
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
     assert action.shape == (6,) and np.all(np.abs(action) <= 1)
     env.close()
+
+
+def test_a_diverged_simulation_terminates_and_is_named() -> None:
+    env = gym.make("tbench/Tracking-v0", bars=3, obs_mode="graph")
+    env.reset(seed=0)
+    env.unwrapped.robot.data.qvel[:] = np.nan  # what a diverging integrator leaves behind
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert terminated and not truncated and info["failure"] == "non-finite state"
+    assert reward == 0.0 and all(np.all(np.isfinite(v)) for v in obs.values())
+    env.reset(seed=0)
+    env.unwrapped.robot.data.qvel[:] = 500.0  # fast but finite: a blow-up MuJoCo did not catch
+    *_, info = env.step(env.action_space.sample())
+    assert info.get("failure") in ("blow-up", "non-finite state")
+    env.close()

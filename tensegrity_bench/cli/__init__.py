@@ -10,6 +10,7 @@ from tensegrity_bench import __version__
 from tensegrity_bench.cli.bench import bench_env
 from tensegrity_bench.cli.errors import UserError
 from tensegrity_bench.cli.generate import generate
+from tensegrity_bench.cli.render import rollout, view
 
 app = typer.Typer(
     name="tbench",
@@ -20,6 +21,8 @@ app = typer.Typer(
 )
 app.command(name="generate")(generate)
 app.command(name="bench-env")(bench_env)
+app.command(name="view")(view)
+app.command(name="rollout")(rollout)
 
 
 def _version(value: bool) -> None:

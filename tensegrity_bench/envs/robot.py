@@ -1,6 +1,12 @@
 """The physics side of a task env: a generated MJCF model and the named quantities tasks read.
 
 Knows geometry and state (end caps, CoM, yaw, cable commands); knows nothing of rewards.
+
+Stepping follows the ``mj_step1`` / ``mj_step2`` split (as dm_control does): a control step sets
+the command, finishes the pending physics step with ``mj_step2``, runs the remaining substeps and
+ends with ``mj_step1``. So after every control step the derived quantities (site positions, CoM,
+velocity sensors) belong to the current ``qpos``/``qvel`` rather than to the state one physics step
+earlier, at no extra cost.
 """
 
 from __future__ import annotations
@@ -12,6 +18,13 @@ import numpy as np
 
 from tensegrity_bench.generator.pose import yaw_matrix
 from tensegrity_bench.morphology import LoadedMorphology
+
+# MuJoCo warnings that mean the simulation became unstable (it resets itself when they fire).
+INSTABILITY_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+)
 
 
 class Robot:
@@ -26,15 +39,26 @@ class Robot:
         self.n_caps = 2 * self.bars
         self.n_act = self.model.nu
         self.cap_sites = np.array([self.model.site(f"cap_{k}").id for k in range(self.n_caps)])
-        self.cap_bodies = self.model.site_bodyid[self.cap_sites]
+        vel_adr = [self.model.sensor_adr[self.model.sensor(f"cap_{k}_vel").id] for k in range(self.n_caps)]
+        self._vel_slice = slice(vel_adr[0], vel_adr[0] + 3 * self.n_caps)
+        if vel_adr != list(range(vel_adr[0], vel_adr[0] + 3 * self.n_caps, 3)):
+            raise ValueError("cap velocity sensors must be contiguous and in cap order")
         self.rest_keys = [
             self.model.key(k).id for k in range(self.model.nkey) if self.model.key(k).name.startswith("rest_")
         ]
         home = self.model.key("home").id
         self.nominal_length = self.model.key_ctrl[home].copy()  # l0 of the paper's control cost, m
         self.length_min, self.length_max = self.model.actuator_ctrlrange[:, 0], self.model.actuator_ctrlrange[:, 1]
+        self._half_span = 0.5 * (self.length_max - self.length_min)
+        self._mid = self.length_min + self._half_span
+        self._warnings = self.data.warning.number  # live view of MuJoCo's warning counters
+        self._instability = np.array([int(w) for w in INSTABILITY_WARNINGS])
         self.substeps = self.spec.substeps
         self.control_dt = self.spec.control_dt
+        # Row 0 averages all caps (centroid), row 1 is right-polygon minus left-polygon centroid.
+        self._frame = np.zeros((2, self.n_caps))
+        self._frame[0] = 1.0 / self.n_caps
+        self._frame[1, 1::2], self._frame[1, 0::2] = 1.0 / self.bars, -1.0 / self.bars
 
     # --- state -------------------------------------------------------------------------------
     def caps(self) -> np.ndarray:
@@ -42,39 +66,52 @@ class Robot:
         return self.data.site_xpos[self.cap_sites]
 
     def cap_velocities(self) -> np.ndarray:
-        """(2N, 3) end-cap linear velocities, m/s (world): v_body + w x r for each cap."""
-        qvel = self.data.qvel.reshape(self.bars, 6)
-        body = self.cap_bodies - 1  # rod i is body i + 1, free joint i
-        lin = qvel[body, :3]
-        rot = self.data.xmat[self.cap_bodies].reshape(-1, 3, 3)
-        omega = np.einsum("nij,nj->ni", rot, qvel[body, 3:])  # free-joint angular velocity is local
-        offset = self.caps() - self.data.xpos[self.cap_bodies]
-        return lin + np.cross(omega, offset)
+        """(2N, 3) end-cap linear velocities, m/s (world), from the ``cap_k_vel`` sensors."""
+        return self.data.sensordata[self._vel_slice].reshape(self.n_caps, 3)
+
+    def centroid_and_lateral(self, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Centroid of the end caps and the (unnormalised) lateral axis, left to right polygon."""
+        frame = self._frame @ caps
+        return frame[0], frame[1]
 
     def com_xy(self) -> np.ndarray:
         """Centre of mass projected on the ground plane, m."""
         return self.data.subtree_com[0, :2].copy()
 
-    def yaw(self) -> float:
+    def yaw(self, caps: np.ndarray | None = None) -> float:
         """Heading of the forward direction (lateral axis x up), rad in (-pi, pi]."""
-        caps = self.caps()
-        lat = caps[1::2].mean(axis=0) - caps[0::2].mean(axis=0)
+        _, lat = self.centroid_and_lateral(self.caps() if caps is None else caps)
         return math.atan2(-lat[0], lat[1])
 
-    def is_finite(self) -> bool:
-        """False once the simulation has produced NaN or inf."""
-        return bool(np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel)))
+    def failure(self, max_speed: float) -> str | None:
+        """Why the simulation can no longer be trusted, or None.
+
+        MuJoCo resets the state itself when it diverges (and counts a warning); a NaN or a joint
+        speed above ``max_speed`` (m/s or rad/s) is a blow-up it did not catch.
+        """
+        if self._warnings[self._instability].any():
+            return "non-finite state"
+        speed = float(np.abs(self.data.qvel).max())
+        if not speed <= max_speed:
+            return "non-finite state" if math.isnan(speed) else "blow-up"
+        return None
 
     # --- actions -----------------------------------------------------------------------------
     def command_lengths(self, action: np.ndarray) -> np.ndarray:
         """Map actions in [-1, 1] linearly onto [length_min, length_max] (m), clipping outside values."""
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-        return self.length_min + (a + 1.0) * 0.5 * (self.length_max - self.length_min)
+        return self._mid + self._half_span * np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+
+    def action_for_lengths(self, lengths: np.ndarray) -> np.ndarray:
+        """The action in [-1, 1] that commands ``lengths`` (m): the inverse of command_lengths."""
+        return ((np.asarray(lengths) - self._mid) / self._half_span).astype(np.float32)
 
     def step(self, lengths: np.ndarray) -> None:
         """Hold the length commands for one control step (``substeps`` physics steps)."""
         self.data.ctrl[:] = lengths
-        mujoco.mj_step(self.model, self.data, self.substeps)
+        mujoco.mj_step2(self.model, self.data)
+        if self.substeps > 1:
+            mujoco.mj_step(self.model, self.data, self.substeps - 1)
+        mujoco.mj_step1(self.model, self.data)
 
     # --- reset -------------------------------------------------------------------------------
     def reset(self, rng: np.random.Generator, settle_steps: int) -> None:
@@ -84,12 +121,12 @@ class Robot:
         qpos = self.data.qpos.reshape(self.bars, 7)
         turn = yaw_matrix(float(rng.uniform(-math.pi, math.pi)))
         com = qpos[:, :3].mean(axis=0)  # every rod has the same mass and a centred CoM
-        pos = (qpos[:, :3] - [com[0], com[1], 0.0]) @ turn.T
-        quat = np.empty(4)
+        qpos[:, :3] = (qpos[:, :3] - [com[0], com[1], 0.0]) @ turn.T
+        turn_quat = np.empty(4)
+        mujoco.mju_mat2Quat(turn_quat, turn.ravel())
         for i in range(self.bars):
-            mujoco.mju_mat2Quat(quat, turn.ravel())
-            mujoco.mju_mulQuat(qpos[i, 3:], quat.copy(), qpos[i, 3:].copy())
-        qpos[:, :3] = pos
-        mujoco.mj_forward(self.model, self.data)
+            mujoco.mju_mulQuat(qpos[i, 3:], turn_quat, qpos[i, 3:].copy())
         self.data.ctrl[:] = self.nominal_length
-        mujoco.mj_step(self.model, self.data, settle_steps * self.substeps)
+        mujoco.mj_step1(self.model, self.data)
+        for _ in range(settle_steps):
+            self.step(self.nominal_length)

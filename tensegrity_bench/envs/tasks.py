@@ -75,7 +75,8 @@ def make_task(name: str) -> Task:
 
 def control_cost(lengths: np.ndarray, nominal: np.ndarray) -> float:
     """lambda_c * sum_i (a_i - l0_i)^2 with lengths in m."""
-    return LAMBDA_C * float(np.sum((lengths - nominal) ** 2))
+    diff = lengths - nominal
+    return LAMBDA_C * float(diff @ diff)
 
 
 @register_task("tracking")
@@ -91,19 +92,23 @@ class Tracking(Task):
         self.offset = offset
         self.target_xy = start_xy + distance * np.array([math.cos(yaw + offset), math.sin(yaw + offset)])
         self.direction = (self.target_xy - start_xy) / np.linalg.norm(self.target_xy - start_xy)
+        self._start = (float(start_xy[0]), float(start_xy[1]))
+        self._target = (float(self.target_xy[0]), float(self.target_xy[1]))
+        self._dir = (float(self.direction[0]), float(self.direction[1]))
 
     def potential(self, p: np.ndarray) -> float:
-        """P_tr(p) of the paper."""
-        rel = p - self.start_xy
-        along = float(self.direction @ rel)
-        lateral = abs(float(self.direction[0] * rel[1] - self.direction[1] * rel[0]))
-        return LAMBDA_1 * along * math.exp(-(lateral**2) / (2 * SIGMA_TR**2)) - LAMBDA_2 * float(
-            np.linalg.norm(p - self.target_xy)
-        )
+        """P_tr(p) of the paper (scalar arithmetic: it runs twice per step)."""
+        px, py = float(p[0]), float(p[1])
+        rx, ry = px - self._start[0], py - self._start[1]
+        ux, uy = self._dir
+        along = ux * rx + uy * ry
+        lateral = abs(ux * ry - uy * rx)
+        to_target = math.hypot(px - self._target[0], py - self._target[1])
+        return LAMBDA_1 * along * math.exp(-(lateral**2) / (2 * SIGMA_TR**2)) - LAMBDA_2 * to_target
 
     def task_vector(self, com_xy: np.ndarray) -> np.ndarray:
         vec = self.target_xy - com_xy
-        dist = float(np.linalg.norm(vec))
+        dist = math.hypot(vec[0], vec[1])
         return vec / dist if dist > TRACK_UNIT_BEYOND else vec
 
     def reward_task(self, com_before: np.ndarray, com_after: np.ndarray, yaw_before: float, yaw_after: float) -> float:
@@ -120,10 +125,15 @@ class Turning(Task):
 
     def potential(self, p: np.ndarray) -> float:
         """P_turn(p) of the paper."""
-        return -LAMBDA_TURN * float(np.sum((p - self.start_xy) ** 2))
+        dx, dy = float(p[0] - self.start_xy[0]), float(p[1] - self.start_xy[1])
+        return -LAMBDA_TURN * (dx * dx + dy * dy)
 
     def task_vector(self, com_xy: np.ndarray) -> np.ndarray:
-        return np.array([self.direction, 0.0])
+        return self._vector
+
+    def reset(self, rng: np.random.Generator, start_xy: np.ndarray, yaw: float, options: dict[str, Any]) -> None:
+        super().reset(rng, start_xy, yaw, options)
+        self._vector = np.array([self.direction, 0.0])
 
     def reward_task(self, com_before: np.ndarray, com_after: np.ndarray, yaw_before: float, yaw_after: float) -> float:
         return self.direction * (yaw_after - yaw_before) + self.potential(com_after) - self.potential(com_before)

@@ -80,22 +80,32 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
                 }
             )
         self._yaw = 0.0
+        self._com = np.zeros(2)
+        self._n3 = 3 * n_caps
+        self._flat_buf = np.zeros(6 * n_caps + TASK_DIM, dtype=np.float32)
+        self._member_src, self._member_dst = self.edge_index[0, 0::2], self.edge_index[1, 0::2]
+        if not np.array_equal(self.edge_index[:, 1::2], self.edge_index[::-1, 0::2]):
+            raise ValueError("graph edges must come in (a -> b, b -> a) pairs")
+        self._edge_buf = np.concatenate([np.zeros((len(self.edge_type), 1), np.float32), self._edge_onehot], axis=1)
 
     # --- observation -------------------------------------------------------------------------
-    def _observe(self) -> Any:
-        caps = self.robot.caps()
-        rel = caps - caps.mean(axis=0)
+    def _observe(self, caps: np.ndarray, centroid: np.ndarray, com_xy: np.ndarray) -> Any:
+        rel = caps - centroid
         vel = self.robot.cap_velocities()
-        task = self.task.task_vector(self.robot.com_xy())
+        task = self.task.task_vector(com_xy)
         if self.obs_mode == "flat":
-            return np.concatenate([rel.ravel(), vel.ravel(), task]).astype(np.float32)
-        nodes = np.concatenate([rel, vel, np.broadcast_to(task, (len(caps), TASK_DIM))], axis=1)
-        src, dst = self.edge_index
-        dist = np.linalg.norm(caps[dst] - caps[src], axis=1, keepdims=True)
-        return {
-            "nodes": nodes.astype(np.float32),
-            "edges": np.concatenate([dist.astype(np.float32), self._edge_onehot], axis=1),
-        }
+            out = self._flat_buf
+            out[: self._n3] = rel.ravel()
+            out[self._n3 : 2 * self._n3] = vel.ravel()
+            out[2 * self._n3 :] = task
+            return out.copy()
+        nodes = np.empty((self.robot.n_caps, NODE_DIM), dtype=np.float32)
+        nodes[:, :3], nodes[:, 3:6], nodes[:, 6:] = rel, vel, task
+        # Edges come in (a -> b, b -> a) pairs: one distance per member, written to both.
+        edges = self._edge_buf.copy()
+        diff = caps[self._member_dst] - caps[self._member_src]
+        edges[0::2, 0] = edges[1::2, 0] = np.sqrt((diff * diff).sum(axis=1))
+        return {"nodes": nodes, "edges": edges}
 
     def _zero_obs(self) -> Any:
         if self.obs_mode == "flat":
@@ -107,37 +117,34 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         """Random resting face and heading from the episode RNG; ``options`` may pin the task goal."""
         super().reset(seed=seed)
         self.robot.reset(self.np_random, RESET_SETTLE_STEPS)
-        self._yaw = self.robot.yaw()
-        self.task.reset(self.np_random, self.robot.com_xy(), self._yaw, options or {})
-        info = {
-            "com_xy": self.robot.com_xy(),
-            "start_xy": self.task.start_xy.copy(),
-            "yaw": self._yaw,
-            **self.task.info(),
-        }
-        return self._observe(), info
+        caps = self.robot.caps()
+        centroid, _ = self.robot.centroid_and_lateral(caps)
+        self._yaw = self.robot.yaw(caps)
+        self._com = self.robot.com_xy()
+        self.task.reset(self.np_random, self._com, self._yaw, options or {})
+        info = {"com_xy": self._com.copy(), "start_xy": self.task.start_xy.copy(), "yaw": self._yaw, **self.task.info()}
+        return self._observe(caps, centroid, self._com), info
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Command lengths for one 20 ms control step; reward = reward_task - reward_ctrl."""
         lengths = self.robot.command_lengths(action)
-        com_before, yaw_before = self.robot.com_xy(), self._yaw
+        com_before, yaw_before = self._com, self._yaw
         self.robot.step(lengths)
         info: dict[str, Any] = {"cmd_length": lengths, "start_xy": self.task.start_xy.copy(), **self.task.info()}
-        failure = None
-        if not self.robot.is_finite():
-            failure = "non-finite state"
-        elif np.abs(self.robot.data.qvel).max() > BLOW_UP_SPEED:
-            failure = "blow-up"
+        failure = self.robot.failure(BLOW_UP_SPEED)
         if failure is not None:
-            info.update(failure=failure, com_xy=com_before, yaw=yaw_before, reward_task=0.0, reward_ctrl=0.0)
+            info.update(failure=failure, com_xy=com_before.copy(), yaw=yaw_before, reward_task=0.0, reward_ctrl=0.0)
             return self._zero_obs(), 0.0, True, False, info
+        caps = self.robot.caps()
+        centroid, lateral = self.robot.centroid_and_lateral(caps)
         com_after = self.robot.com_xy()
-        yaw_raw = self.robot.yaw()
+        yaw_raw = math.atan2(-lateral[0], lateral[1])
         self._yaw = yaw_before + math.remainder(yaw_raw - yaw_before, math.tau)  # unwrap
+        self._com = com_after
         r_task = self.task.reward_task(com_before, com_after, yaw_before, self._yaw)
         r_ctrl = control_cost(lengths, self.robot.nominal_length)
-        info.update(com_xy=com_after, yaw=self._yaw, reward_task=r_task, reward_ctrl=r_ctrl)
-        return self._observe(), r_task - r_ctrl, False, False, info
+        info.update(com_xy=com_after.copy(), yaw=self._yaw, reward_task=r_task, reward_ctrl=r_ctrl)
+        return self._observe(caps, centroid, com_after), r_task - r_ctrl, False, False, info
 
     def render(self) -> np.ndarray | None:
         """An RGB frame from the ``track`` camera (needs an offscreen GL: MUJOCO_GL=egl or osmesa)."""

@@ -24,8 +24,7 @@ from tensegrity_bench.generator.spec import PrismSpec, SpecError
 
 SETTLED_DRIFT = 1e-2  # m, largest end-cap drift over DRIFT_WINDOW accepted as "at rest" after settling
 DRIFT_WINDOW = 1.0  # s
-SETTLE_DAMPING = 5.0  # N*s/m and N*m*s/rad, extra joint damping while the drop's energy drains
-DAMPED_SETTLE = 1.0  # s, length of that damped first part
+RELAX_CHUNK = 5  # physics steps between kinetic-energy checks while settling
 QPOS_DECIMALS = 6  # keyframe qpos precision in the MJCF, also applied before it is stored
 
 
@@ -63,20 +62,29 @@ def cap_positions(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
 def _settle(model: mujoco.MjModel, qpos: np.ndarray, setpoints: np.ndarray, seconds: float) -> tuple[np.ndarray, float]:
     """Settle a placement under gravity at nominal commands; returns (qpos, end-cap drift in m).
 
-    The first DAMPED_SETTLE seconds run with extra joint damping (a numerical device that drains the
-    drop's energy and the rods' free spin); the next ``seconds`` with the model as written, so the
-    pose is an equilibrium of the real model. The drift is how far any end cap then moves in DRIFT_WINDOW
-    seconds (measured on the caps, since a rod's spin about its own axis moves nothing).
+    Dynamic relaxation with kinetic damping (Barnes 1999, the standard way to form-find
+    tensegrities): the model runs as written, and whenever its kinetic energy passes a peak every
+    velocity is zeroed. That drains the energy of modes no cable damper reaches (prestress-stiffened
+    mechanisms change no cable length to first order). The drift is then how far any end cap moves
+    in DRIFT_WINDOW seconds of free motion (measured on the caps, since a rod's spin about its own
+    axis moves nothing).
     """
     data = mujoco.MjData(model)
     data.qpos[:] = qpos
     data.act[:] = setpoints
     data.ctrl[:] = setpoints
-    damping = model.dof_damping.copy()
-    model.dof_damping[:] = SETTLE_DAMPING
-    mujoco.mj_step(model, data, round(DAMPED_SETTLE / model.opt.timestep))
-    model.dof_damping[:] = damping
-    mujoco.mj_step(model, data, max(1, round(seconds / model.opt.timestep)))
+    momentum = np.zeros(model.nv)
+    previous = 0.0
+    for _ in range(max(1, round(seconds / (RELAX_CHUNK * model.opt.timestep)))):
+        mujoco.mj_step(model, data, RELAX_CHUNK)
+        mujoco.mj_mulM(model, data, momentum, data.qvel)
+        energy = 0.5 * float(momentum @ data.qvel)
+        if energy < previous:
+            data.qvel[:] = 0.0
+            energy = 0.0
+        previous = energy
+    data.qvel[:] = 0.0
+    mujoco.mj_forward(model, data)
     if not np.all(np.isfinite(data.qpos)):
         raise GenerationError("the robot blew up while settling (non-finite state); raise prestress or lower timestep")
     settled = data.qpos.copy()

@@ -2,7 +2,8 @@
 
 Names are fixed so that tasks, tests and the hardware twin can rely on them: bodies and capsules
 ``rod_{i}``, end-cap spheres and sites ``cap_{k}``, motor housings ``housing_{k}``, tendons
-``cable_{a}_{b}`` and actuators ``motor_{a}_{b}``. Cables only pull:
+``cable_{a}_{b}``, actuators ``motor_{a}_{b}`` and end-cap velocity sensors ``cap_{k}_vel``.
+Cables only pull:
 
 * passive cross cable: spatial tendon with ``springlength="0 L0"``, a dead band below the rest length
   L0, so the spring pulls when stretched and is silent when slack;
@@ -113,7 +114,7 @@ def build_mjcf(
     # Scene: ground, light and a camera that follows the robot's centre of mass.
     _sub(world, "geom", name="floor", type="plane", size="0 0 0.05", material="ground")
     _sub(world, "light", name="sun", pos="0 0 6", dir="0 0 -1", directional="true", castshadow="true")
-    _sub(world, "camera", name="track", mode="trackcom", pos="0 -4.5 2.4", xyaxes="1 0 0 0 0.47 0.88")
+    _sub(world, "camera", name="track", mode="trackcom", pos="0 -3.2 1.9", xyaxes="1 0 0 0 0.5 0.866")
 
     # Robot: one free body per rod, local z from cap 2i to cap 2i+1.
     for i in range(n):
@@ -194,6 +195,11 @@ def build_mjcf(
                 ctrlrange=f"{num(spec.active_length_min)} {num(spec.active_length_max)}",
                 forcerange=f"{num(-spec.servo_force_max)} 0",
             )
+
+    # End-cap velocities, world frame, computed by MuJoCo in the velocity stage (3 values per cap).
+    sensor = _sub(root, "sensor")
+    for k in range(2 * n):
+        _sub(sensor, "framelinvel", name=f"cap_{k}_vel", objtype="site", objname=f"cap_{k}")
 
     if keyframes:
         keys = _sub(root, "keyframe")

@@ -1,0 +1,109 @@
+"""``tbench view`` (MuJoCo's interactive viewer) and ``tbench rollout`` (a video of an episode)."""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from tensegrity_bench.cli.errors import UserError
+from tensegrity_bench.envs import ENV_IDS
+from tensegrity_bench.generator.spec import MAX_BARS, MIN_BARS
+
+TASK_IDS = {task: env_id for env_id, task in ENV_IDS.items()}
+VIDEO_FPS = 25  # every second control step of the 50 Hz env
+
+
+def _bars_of(model: str) -> int:
+    match = re.fullmatch(r"(?:prism)?(\d+)", model)
+    bars = int(match.group(1)) if match else -1
+    if not MIN_BARS <= bars <= MAX_BARS:
+        raise UserError(f"MODEL must be prismN or N with N from {MIN_BARS} to {MAX_BARS}, got {model!r}")
+    return bars
+
+
+def view(model: Annotated[str, typer.Argument(help="prismN (or N), e.g. prism5.")] = "prism3") -> None:
+    """Open MuJoCo's interactive viewer on a morphology at its home pose (needs a display)."""
+    bars = _bars_of(model)
+    if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+        raise UserError("no display found (DISPLAY is unset): `tbench rollout` writes a video instead")
+    import mujoco
+    import mujoco.viewer
+
+    from tensegrity_bench.morphology import load_morphology
+
+    m = mujoco.MjModel.from_xml_string(load_morphology(bars).xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    mujoco.viewer.launch(m, d)
+
+
+def rollout(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Video file: .gif, or .mp4 with the [video] extra.")] = Path(
+        "rollout.gif"
+    ),
+    task: Annotated[str, typer.Option(help=f"One of {', '.join(TASK_IDS)}.")] = "tracking",
+    bars: Annotated[int, typer.Option(help=f"Number of rods, {MIN_BARS}-{MAX_BARS}.")] = 3,
+    policy: Annotated[str, typer.Option(help="'nominal' (hold the nominal lengths) or 'random'.")] = "nominal",
+    seconds: Annotated[float, typer.Option(help="Episode length to record, s.")] = 4.0,
+    seed: Annotated[int, typer.Option(help="Episode seed.")] = 0,
+    width: Annotated[int, typer.Option(help="Frame width, px.")] = 480,
+    height: Annotated[int, typer.Option(help="Frame height, px.")] = 360,
+) -> None:
+    """Record one episode from the tracking camera into a GIF or MP4."""
+    if task not in TASK_IDS:
+        raise UserError(f"--task must be one of {', '.join(TASK_IDS)}, got {task!r}")
+    if not MIN_BARS <= bars <= MAX_BARS:
+        raise UserError(f"--bars must be a whole number from {MIN_BARS} to {MAX_BARS}, got {bars}")
+    if policy not in ("nominal", "random"):
+        raise UserError(f"--policy must be 'nominal' or 'random', got {policy!r}")
+    if not 0 < seconds <= 60:
+        raise UserError(f"--seconds must be in (0, 60], got {seconds}")
+    suffix = out.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise UserError(f"--out must end in .gif or .mp4, got {out.name!r}")
+    if suffix == ".mp4":
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise UserError(
+                "MP4 needs imageio-ffmpeg: pip install 'tensegrity-bench[video]', or write a .gif"
+            ) from None
+    if not out.parent.is_dir():
+        raise UserError(f"--out directory {out.parent} does not exist")
+
+    import gymnasium as gym
+    import imageio.v3 as iio
+
+    env = gym.make(TASK_IDS[task], bars=bars, render_mode="rgb_array", width=width, height=height)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    robot = env.unwrapped.robot
+    nominal = robot.action_for_lengths(robot.nominal_length)
+    frames = [env.render()]
+    steps = round(seconds / robot.control_dt)
+    for k in range(steps):
+        action = env.action_space.sample() if policy == "random" else nominal
+        _, _, terminated, truncated, _ = env.step(action)
+        if k % 2 == 1:
+            frames.append(env.render())
+        if terminated or truncated:
+            break
+    env.close()
+    fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=suffix)
+    os.close(fd)
+    try:
+        if suffix == ".gif":
+            iio.imwrite(tmp, np.stack(frames), duration=1000 / VIDEO_FPS, loop=0)
+        else:
+            iio.imwrite(tmp, np.stack(frames), fps=VIDEO_FPS, codec="libx264")
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    typer.echo(f"wrote {out} ({len(frames)} frames, {len(frames) / VIDEO_FPS:.1f} s)")
