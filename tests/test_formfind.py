@@ -62,3 +62,13 @@ def test_segment_distance() -> None:
     assert segment_distance(o, x, o + [0, 0, 2], x + [0, 0, 2]) == pytest.approx(2)
     assert segment_distance(o, x, y + [0.5, 0, 0], y + [0.5, 3, 0]) == pytest.approx(1)
     assert segment_distance(o, x, np.array([2.0, -1, 0]), np.array([2.0, 1, 0])) == pytest.approx(1)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("bars", range(MIN_BARS, MAX_BARS + 1))
+def test_every_bar_count_generates_with_the_family_defaults(bars: int) -> None:
+    from tensegrity_bench.generator.build import generate
+
+    morph = generate(load_spec(overrides={"bars": bars}))
+    assert morph.summary["resting_faces"] >= bars  # N quads or 2N triangles, by the twist
+    assert morph.summary["equilibrium_residual_N"] < 1e-9

@@ -51,6 +51,8 @@ class Robot:
         self.length_min, self.length_max = self.model.actuator_ctrlrange[:, 0], self.model.actuator_ctrlrange[:, 1]
         self._half_span = 0.5 * (self.length_max - self.length_min)
         self._mid = self.length_min + self._half_span
+        self.nominal_tendon_stiffness = self.model.tendon_stiffness.copy()  # N/m, perturbations restore it
+        self.nominal_gravity = self.model.opt.gravity.copy()
         self._warnings = self.data.warning.number  # live view of MuJoCo's warning counters
         self._instability = np.array([int(w) for w in INSTABILITY_WARNINGS])
         self.substeps = self.spec.substeps
@@ -114,8 +116,18 @@ class Robot:
         mujoco.mj_step1(self.model, self.data)
 
     # --- reset -------------------------------------------------------------------------------
-    def reset(self, rng: np.random.Generator, settle_steps: int) -> None:
-        """A random settled resting face at a random heading, CoM over the origin, at rest."""
+    def restore_model(self) -> None:
+        """Undo every model edit a perturbation can make."""
+        self.model.tendon_stiffness[:] = self.nominal_tendon_stiffness
+        self.model.opt.gravity[:] = self.nominal_gravity
+
+    def reset(self, rng: np.random.Generator, settle_steps: int, settle_lengths: np.ndarray | None = None) -> None:
+        """A random settled resting face at a random heading, CoM over the origin, at rest.
+
+        The robot then holds ``settle_lengths`` (default: the nominal lengths) for ``settle_steps``
+        control steps, so contacts and any model edits take hold before the first observation.
+        """
+        hold = self.nominal_length if settle_lengths is None else settle_lengths
         key = int(rng.choice(self.rest_keys))
         mujoco.mj_resetDataKeyframe(self.model, self.data, key)
         qpos = self.data.qpos.reshape(self.bars, 7)
@@ -126,7 +138,7 @@ class Robot:
         mujoco.mju_mat2Quat(turn_quat, turn.ravel())
         for i in range(self.bars):
             mujoco.mju_mulQuat(qpos[i, 3:], turn_quat, qpos[i, 3:].copy())
-        self.data.ctrl[:] = self.nominal_length
+        self.data.ctrl[:] = hold
         mujoco.mj_step1(self.model, self.data)
         for _ in range(settle_steps):
-            self.step(self.nominal_length)
+            self.step(hold)

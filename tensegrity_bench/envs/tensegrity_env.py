@@ -13,6 +13,9 @@ Observations:
     graph is on the env: ``edge_index`` [2, 8N], ``edge_type`` [8N], ``active_edges`` [2N] (edge
     id of each actuator, in action order).
 
+Perturbations (``perturbations=[("slope", 10.0), ...]``, see :mod:`tensegrity_bench.perturbations`)
+draw from the episode RNG and are undone at every reset.
+
 Episodes end by the time limit that ``gymnasium.make`` adds (500 steps = 10 s); they terminate
 early only on a real failure (non-finite state, blow-up), named in ``info["failure"]``.
 """
@@ -20,6 +23,7 @@ early only on a real failure (non-finite state, blow-up), named in ``info["failu
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -30,10 +34,11 @@ from tensegrity_bench.envs.robot import Robot
 from tensegrity_bench.envs.tasks import TASK_DIM, Task, control_cost, make_task
 from tensegrity_bench.generator.graph import EDGE_TYPES, edge_arrays
 from tensegrity_bench.morphology import load_morphology
+from tensegrity_bench.perturbations import parse_perturbations
 
 EPISODE_STEPS = 500  # 10 s at 50 Hz (our choice; the paper does not state its episode length)
 RESET_SETTLE_STEPS = 5  # control steps at nominal commands after placing the robot
-BLOW_UP_SPEED = 100.0  # m/s or rad/s: any joint velocity beyond this is a simulation failure
+BLOW_UP_SPEED = 500.0  # m/s or rad/s: beyond any real motion (a rod spinning on its axis downhill stays under it)
 NODE_DIM = 6 + TASK_DIM
 EDGE_DIM = 1 + len(EDGE_TYPES)
 
@@ -50,6 +55,7 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         obs_mode: str = "flat",
         render_mode: str | None = None,
         spec_overrides: dict[str, Any] | None = None,
+        perturbations: Sequence[Any] | None = None,
         width: int = 640,
         height: int = 480,
     ) -> None:
@@ -58,6 +64,7 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.task: Task = make_task(task)
+        self.perturbations = parse_perturbations(perturbations)
         self.morphology = load_morphology(bars, tuple(sorted((spec_overrides or {}).items())))
         self.robot = Robot(self.morphology)
         self.bars = bars
@@ -80,6 +87,7 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
                 }
             )
         self._yaw = 0.0
+        self._t = 0.0
         self._com = np.zeros(2)
         self._n3 = 3 * n_caps
         self._flat_buf = np.zeros(6 * n_caps + TASK_DIM, dtype=np.float32)
@@ -89,7 +97,10 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         self._edge_buf = np.concatenate([np.zeros((len(self.edge_type), 1), np.float32), self._edge_onehot], axis=1)
 
     # --- observation -------------------------------------------------------------------------
-    def _observe(self, caps: np.ndarray, centroid: np.ndarray, com_xy: np.ndarray) -> Any:
+    def _observe(self, caps: np.ndarray, com_xy: np.ndarray) -> Any:
+        for pert in self.perturbations:
+            caps = pert.observe_caps(caps, self.np_random)
+        centroid, _ = self.robot.centroid_and_lateral(caps)
         rel = caps - centroid
         vel = self.robot.cap_velocities()
         task = self.task.task_vector(com_xy)
@@ -116,27 +127,33 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         """Random resting face and heading from the episode RNG; ``options`` may pin the task goal."""
         super().reset(seed=seed)
-        self.robot.reset(self.np_random, RESET_SETTLE_STEPS)
+        self.robot.restore_model()
+        for pert in self.perturbations:
+            pert.reset(self, self.np_random)
+        self.robot.reset(self.np_random, RESET_SETTLE_STEPS, self._actuate(self.robot.nominal_length))
+        self._t = 0.0
         caps = self.robot.caps()
-        centroid, _ = self.robot.centroid_and_lateral(caps)
         self._yaw = self.robot.yaw(caps)
         self._com = self.robot.com_xy()
         self.task.reset(self.np_random, self._com, self._yaw, options or {})
         info = {"com_xy": self._com.copy(), "start_xy": self.task.start_xy.copy(), "yaw": self._yaw, **self.task.info()}
-        return self._observe(caps, centroid, self._com), info
+        return self._observe(caps, self._com), info
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Command lengths for one 20 ms control step; reward = reward_task - reward_ctrl."""
         lengths = self.robot.command_lengths(action)
         com_before, yaw_before = self._com, self._yaw
-        self.robot.step(lengths)
+        for pert in self.perturbations:
+            pert.before_step(self, self._t)
+        self.robot.step(self._actuate(lengths))
+        self._t += self.robot.control_dt
         info: dict[str, Any] = {"cmd_length": lengths, "start_xy": self.task.start_xy.copy(), **self.task.info()}
         failure = self.robot.failure(BLOW_UP_SPEED)
         if failure is not None:
             info.update(failure=failure, com_xy=com_before.copy(), yaw=yaw_before, reward_task=0.0, reward_ctrl=0.0)
             return self._zero_obs(), 0.0, True, False, info
         caps = self.robot.caps()
-        centroid, lateral = self.robot.centroid_and_lateral(caps)
+        _, lateral = self.robot.centroid_and_lateral(caps)
         com_after = self.robot.com_xy()
         yaw_raw = math.atan2(-lateral[0], lateral[1])
         self._yaw = yaw_before + math.remainder(yaw_raw - yaw_before, math.tau)  # unwrap
@@ -144,7 +161,12 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         r_task = self.task.reward_task(com_before, com_after, yaw_before, self._yaw)
         r_ctrl = control_cost(lengths, self.robot.nominal_length)
         info.update(com_xy=com_after.copy(), yaw=self._yaw, reward_task=r_task, reward_ctrl=r_ctrl)
-        return self._observe(caps, centroid, com_after), r_task - r_ctrl, False, False, info
+        return self._observe(caps, com_after), r_task - r_ctrl, False, False, info
+
+    def _actuate(self, lengths: np.ndarray) -> np.ndarray:
+        for pert in self.perturbations:
+            lengths = pert.actuate(lengths, self.np_random)
+        return lengths
 
     def render(self) -> np.ndarray | None:
         """An RGB frame from the ``track`` camera (needs an offscreen GL: MUJOCO_GL=egl or osmesa)."""
