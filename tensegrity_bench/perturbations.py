@@ -70,7 +70,7 @@ def register_perturbation(
     def wrap(factory: Callable[[Any], Perturbation]) -> Callable[[Any], Perturbation]:
         if name in PERTURBATIONS:
             raise ValueError(f"perturbation {name!r} is already registered")
-        doc = (factory.__doc__ or "").strip().splitlines()[0] if factory.__doc__ else ""
+        doc = (factory.__doc__ or "").strip().splitlines()[0].replace("``", "") if factory.__doc__ else ""
         PERTURBATIONS[name] = Family(name, factory, tuple(levels), unit, doc)
         return factory
 

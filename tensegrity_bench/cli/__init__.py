@@ -9,6 +9,7 @@ import typer
 from tensegrity_bench import __version__
 from tensegrity_bench.cli.bench import bench_env
 from tensegrity_bench.cli.errors import UserError
+from tensegrity_bench.cli.evaluate import eval_cmd, info
 from tensegrity_bench.cli.generate import generate
 from tensegrity_bench.cli.render import rollout, view
 
@@ -23,6 +24,8 @@ app.command(name="generate")(generate)
 app.command(name="bench-env")(bench_env)
 app.command(name="view")(view)
 app.command(name="rollout")(rollout)
+app.command(name="eval")(eval_cmd)
+app.command(name="info")(info)
 
 
 def _version(value: bool) -> None:

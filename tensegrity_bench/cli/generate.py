@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Annotated
 
@@ -11,7 +9,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from tensegrity_bench.cli.errors import UserError
+from tensegrity_bench.cli.errors import UserError, check_writable_dir
 from tensegrity_bench.generator.build import GenerationError, write_morphology
 from tensegrity_bench.generator.build import generate as build_morphology
 from tensegrity_bench.generator.spec import MAX_BARS, MIN_BARS, SpecError, load_spec, parse_overrides
@@ -29,21 +27,6 @@ def _parse_bars(values: list[str]) -> list[int]:
                 raise UserError(f"--bars must be a whole number from {MIN_BARS} to {MAX_BARS}, got {part.strip()!r}")
             out.append(bars)
     return out
-
-
-def _check_writable(out: Path) -> None:
-    """Refuse an --out we cannot write to before doing any work (and without leaving anything)."""
-    probe = out
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir():
-        raise UserError(f"--out must be a directory, but {probe} is a file")
-    try:
-        fd, tmp = tempfile.mkstemp(dir=probe, prefix=".tbench-write-test-")
-        os.close(fd)
-        os.unlink(tmp)
-    except OSError as err:
-        raise UserError(f"--out {out} is not writable ({err.strerror})") from None
 
 
 def generate(
@@ -73,7 +56,7 @@ def generate(
         specs = [load_spec(family, {**overrides, "bars": n}) for n in counts]
     except SpecError as err:
         raise UserError(str(err)) from None
-    _check_writable(out)
+    check_writable_dir(out, "--out")
     try:
         morphs = [build_morphology(spec) for spec in specs]
     except (SpecError, GenerationError) as err:

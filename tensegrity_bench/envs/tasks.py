@@ -24,7 +24,7 @@ LAMBDA_TURN = 50.0  # turning drift weight (paper Sec. IV-C)
 LAMBDA_C = 0.01  # control cost weight, 1/m^2 (paper Sec. IV-C)
 SIGMA_TR = 0.15  # m, lateral tolerance of the tracking potential (authors' code)
 MAX_OFFSET = math.radians(30.0)  # waypoint offset bound |delta psi| (authors' code)
-TARGET_DISTANCE = 3.0  # m, waypoint distance from the start (our choice: beyond 10 s of rolling)
+TARGET_DISTANCE = 2.0  # m, waypoint distance from the start (our choice: about 10 s of rolling)
 TRACK_UNIT_BEYOND = 1.0  # m, tracking vector is a unit direction beyond this distance (authors' code)
 TASK_DIM = 2  # length of every task vector
 
@@ -81,7 +81,7 @@ def control_cost(lengths: np.ndarray, nominal: np.ndarray) -> float:
 
 @register_task("tracking")
 class Tracking(Task):
-    """Roll to a waypoint at offset |delta psi| <= 30 deg from the initial heading, 3 m away."""
+    """Roll to a waypoint at offset |delta psi| <= 30 deg from the initial heading, 2 m away."""
 
     name = "tracking"
 
@@ -90,9 +90,14 @@ class Tracking(Task):
         offset = float(options.get("offset", rng.uniform(-MAX_OFFSET, MAX_OFFSET)))
         distance = float(options.get("distance", TARGET_DISTANCE))
         self.offset = offset
-        self.target_xy = start_xy + distance * np.array([math.cos(yaw + offset), math.sin(yaw + offset)])
-        self.direction = (self.target_xy - start_xy) / np.linalg.norm(self.target_xy - start_xy)
-        self._start = (float(start_xy[0]), float(start_xy[1]))
+        self.set_goal(start_xy, start_xy + distance * np.array([math.cos(yaw + offset), math.sin(yaw + offset)]))
+
+    def set_goal(self, start_xy: np.ndarray, target_xy: np.ndarray) -> None:
+        """Track from ``start_xy`` to ``target_xy`` (the planner of the trajectory suite moves it)."""
+        self.start_xy = np.array(start_xy, dtype=float)
+        self.target_xy = np.array(target_xy, dtype=float)
+        self.direction = (self.target_xy - self.start_xy) / np.linalg.norm(self.target_xy - self.start_xy)
+        self._start = (float(self.start_xy[0]), float(self.start_xy[1]))
         self._target = (float(self.target_xy[0]), float(self.target_xy[1]))
         self._dir = (float(self.direction[0]), float(self.direction[1]))
 

@@ -1,0 +1,170 @@
+"""``tbench eval`` (score policy files on a suite) and ``tbench info`` (what is registered)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from tensegrity_bench.cli.errors import UserError, check_writable_dir
+
+HEADLINE = {  # the metrics shown in the summary table, per task
+    "tracking": ("rms_final_distance", "success", "return"),
+    "turn-ccw": ("yaw_rate_deg_s", "com_drift", "return"),
+    "turn-cw": ("yaw_rate_deg_s", "com_drift", "return"),
+}
+TRAJECTORY_HEADLINE = ("waypoints_reached", "path_deviation", "return")
+
+
+def _parse_policies(main: Path | None, extra: list[str]) -> dict[str, Path]:
+    from tensegrity_bench.evaluation.suites import TASKS
+
+    out: dict[str, Path] = {}
+    for item in extra:
+        task, sep, path = item.partition("=")
+        if not sep or task not in TASKS or not path:
+            raise UserError(f"--policy takes TASK=FILE with TASK one of {', '.join(TASKS)}, got {item!r}")
+        out[task] = Path(path)
+    if main is not None:
+        for task in TASKS:
+            out.setdefault(task, main)
+    if not out:
+        raise UserError("give a POLICY file, or --policy TASK=FILE for each primitive")
+    return out
+
+
+def eval_cmd(
+    policy: Annotated[
+        Path | None, typer.Argument(help="Policy file (TorchScript + tbench.json) for every primitive.")
+    ] = None,
+    suite: Annotated[str, typer.Option(help="Suite name: see `tbench info`.")] = "nominal",
+    policies: Annotated[
+        list[str] | None, typer.Option("--policy", help="TASK=FILE, one policy per primitive (overrides POLICY).")
+    ] = None,
+    task: Annotated[str | None, typer.Option(help="Only the cells of this task.")] = None,
+    episodes: Annotated[int | None, typer.Option(help="Episodes per cell (default: the suite's).")] = None,
+    out: Annotated[Path | None, typer.Option(help="Results JSON (default results/<suite>-<policy>.json).")] = None,
+    quick: Annotated[
+        bool, typer.Option(help="The documented smoke-test version: 2 episodes x 100 steps per cell.")
+    ] = False,
+    seed: Annotated[int, typer.Option(help="Base seed of every episode.")] = 0,
+    workers: Annotated[
+        int | None, typer.Option(help="Worker processes (default: the cores, at most 2; 0 = in-process).")
+    ] = None,
+) -> None:
+    """Score policy files on a fixed suite; writes a results JSON and prints a summary table."""
+    from dataclasses import replace
+
+    from tensegrity_bench.evaluation.evaluate import evaluate, write_results
+    from tensegrity_bench.evaluation.suites import get_suite
+    from tensegrity_bench.evaluation.suites import quick as quick_suite
+    from tensegrity_bench.policy import Policy, PolicyError
+
+    try:
+        chosen = get_suite(suite)
+    except ValueError as err:
+        raise UserError(str(err)) from None
+    if quick:
+        chosen = quick_suite(chosen)
+    if task is not None:
+        cells = tuple(c for c in chosen.cells if c.task == task and c.trajectory is None)
+        if not cells:
+            raise UserError(f"--task {task!r} selects no cell of suite {suite!r}")
+        chosen = replace(chosen, cells=cells)
+    if episodes is not None:
+        if episodes < 1:
+            raise UserError(f"--episodes must be >= 1, got {episodes}")
+        chosen = replace(chosen, cells=tuple(replace(c, episodes=episodes) for c in chosen.cells))
+    if workers is not None and workers < 0:
+        raise UserError(f"--workers must be >= 0, got {workers}")
+    paths = _parse_policies(policy, policies or [])
+    try:
+        loaded_by_path = {p: Policy(p) for p in set(paths.values())}
+    except PolicyError as err:
+        raise UserError(str(err)) from None
+    loaded = {t: loaded_by_path[p] for t, p in paths.items()}
+    name = (policy or next(iter(paths.values()))).stem
+    out = out or Path("results") / f"{chosen.name}-{name}{'-quick' if quick else ''}.json"
+    if out.is_dir():
+        raise UserError(f"--out {out} is a directory; give a file name")
+    check_writable_dir(out.parent, "--out")
+
+    import torch
+
+    torch.set_num_threads(1)  # the policy call is small; leave the cores to the env workers
+    total = sum(c.episodes * c.steps for c in chosen.cells)
+    console = Console()
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+    )
+    try:
+        with Progress(*columns, console=console, transient=True) as bar:
+            job = bar.add_task(f"{chosen.name}: env steps", total=total)
+            results = evaluate(
+                chosen,
+                loaded,
+                seed=seed,
+                workers=workers,
+                quick=quick,
+                on_step=lambda n: bar.advance(job, n),
+            )
+    except PolicyError as err:
+        raise UserError(str(err)) from None
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_results(results, out)
+    _print_table(console, results)
+    console.print(f"wrote {out}")
+
+
+def _print_table(console: Console, results: dict) -> None:
+    table = Table(title=f"{results['suite']} v{results['suite_version']}{' (quick)' if results['quick'] else ''}")
+    table.add_column("cell")
+    table.add_column("n", justify="right")
+    table.add_column("mean [95 % CI]")
+    table.add_column("flagged", justify="right")
+    for cell in results["cells"]:
+        names = HEADLINE.get(cell["task"], TRAJECTORY_HEADLINE)
+        lines = []
+        for metric in names:
+            m = cell["metrics"].get(metric)
+            if m:
+                lines.append(f"{metric} {m['mean']:.3g} [{m['ci_low']:.3g}, {m['ci_high']:.3g}]")
+        table.add_row(cell["key"], str(cell["episodes"]), "\n".join(lines), str(len(cell["flagged"])))
+    console.print(table)
+
+
+def info() -> None:
+    """List the registered tasks, perturbations (with levels) and suites."""
+    from tensegrity_bench.envs import ENV_IDS, TASKS
+    from tensegrity_bench.evaluation.suites import SUITES, get_suite
+    from tensegrity_bench.perturbations import PERTURBATIONS
+
+    console = Console()
+    tasks = Table(title="tasks")
+    tasks.add_column("name")
+    tasks.add_column("gymnasium id")
+    ids = {task: env_id for env_id, task in ENV_IDS.items()}
+    for name in TASKS:
+        tasks.add_row(name, ids.get(name, "(user task: TensegrityEnv(task=...))"))
+    console.print(tasks)
+    perts = Table(title="perturbations")
+    for col in ("name", "levels", "unit", "what"):
+        perts.add_column(col)
+    for fam in PERTURBATIONS.values():
+        perts.add_row(fam.name, ", ".join(str(lv) for lv in fam.levels), fam.unit, fam.doc)
+    console.print(perts)
+    suites = Table(title="suites")
+    for col in ("name", "version", "cells", "episodes", "what"):
+        suites.add_column(col)
+    for name in SUITES:
+        s = get_suite(name)
+        suites.add_row(s.name, str(s.version), str(len(s.cells)), str(sum(c.episodes for c in s.cells)), s.description)
+    console.print(suites)

@@ -1,0 +1,118 @@
+"""Score policies on a suite: run every cell, aggregate metrics, write one results JSON atomically."""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tensegrity_bench import __version__
+from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
+from tensegrity_bench.evaluation.metrics import aggregate
+from tensegrity_bench.evaluation.runner import Runner, episode_seed
+from tensegrity_bench.evaluation.suites import Suite
+from tensegrity_bench.policy import Policy, PolicyError
+
+RESULTS_FORMAT = 1
+
+
+def _policy_record(policy: Policy) -> dict[str, Any]:
+    return {"path": str(policy.path), "sha256": policy.sha256, "metadata": asdict(policy.meta)}
+
+
+def evaluate(
+    suite: Suite,
+    policies: dict[str, Policy],
+    seed: int = 0,
+    workers: int | None = None,
+    quick: bool = False,
+    on_step: Callable[[int], None] | None = None,
+    on_cell: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """Run ``suite`` with one policy per primitive task it needs; returns the results dict.
+
+    Raises:
+        PolicyError: a policy is missing for a primitive, or does not fit a cell's env.
+    """
+    missing = sorted(suite.tasks() - set(policies))
+    if missing:
+        raise PolicyError(f"suite {suite.name!r} needs a policy for {', '.join(missing)}")
+    obs_modes = {p.meta.obs_mode for p in policies.values()}
+    if len(obs_modes) != 1:
+        raise PolicyError("all policies of one evaluation must share an obs_mode (flat or graph)")
+    obs_mode = obs_modes.pop()
+    workers = min(os.cpu_count() or 1, 2) if workers is None else workers
+
+    cells = []
+    with Runner(workers) as runner:
+        for index, cell in enumerate(suite.cells):
+            probe = TensegrityEnv(task=cell.task, bars=cell.bars, obs_mode=obs_mode)
+            for task in {cell.task} | (suite.tasks() if cell.trajectory else set()):
+                policies[task].bind(probe)
+            probe.close()
+            seeds = [episode_seed(seed, index, k) for k in range(cell.episodes)]
+            episodes = runner.run(cell, seeds, obs_mode, lambda primitive, obs: policies[primitive].act(obs), on_step)
+            values: dict[str, list[float]] = {}
+            for ep in episodes:
+                for name, value in ep["metrics"].items():
+                    values.setdefault(name, []).append(float(value))
+            record = {
+                "key": cell.key,
+                "task": cell.trajectory or cell.task,
+                "bars": cell.bars,
+                "perturbation": cell.perturbation,
+                "level": list(cell.level) if isinstance(cell.level, tuple) else cell.level,
+                "offset_deg": cell.offset_deg,
+                "episodes": cell.episodes,
+                "steps": cell.steps,
+                "metrics": aggregate(values, seed + index),
+                "flagged": [{"seed": ep["seed"], "flags": ep["flags"]} for ep in episodes if ep["flags"]],
+                "per_episode": [{"seed": ep["seed"], "steps": ep["steps"], **ep["metrics"]} for ep in episodes],
+            }
+            cells.append(record)
+            if on_cell is not None:
+                on_cell(record)
+    main = policies.get("tracking") or next(iter(policies.values()))
+    return {
+        "format": RESULTS_FORMAT,
+        "suite": suite.name,
+        "suite_version": suite.version,
+        "quick": quick,
+        "seed": seed,
+        "tbench_version": __version__,
+        "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        "policy": _policy_record(main),
+        "primitives": {task: _policy_record(p) for task, p in sorted(policies.items()) if task in suite.tasks()},
+        "cells": cells,
+    }
+
+
+def _finite(obj: Any) -> Any:
+    """JSON has no NaN: write non-finite floats as null."""
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def write_results(results: dict[str, Any], path: Path) -> None:
+    """Write the results JSON atomically (a crash leaves the old file or none, never half a file)."""
+    text = json.dumps(_finite(results), indent=1, allow_nan=False) + "\n"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -1,0 +1,82 @@
+"""Per-episode metrics (paper Sec. V) and their aggregation: mean and a 95 % bootstrap interval.
+
+Tracking: final distance to the waypoint, its RMS over episodes (the paper's dispersion of final
+positions around the target), success within SUCCESS_RADIUS, mean lateral deviation from the
+start-target line. Turning: mean yaw rate in the asked direction (deg/s) and CoM drift (m).
+Trajectory: fraction of waypoints reached and mean path deviation (m). Every task: episodic return.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from scipy import stats
+
+SUCCESS_RADIUS = 0.3  # m, a tracking episode succeeds when it ends this close to the waypoint
+BOOTSTRAP_RESAMPLES = 2000
+CONFIDENCE = 0.95
+
+
+def _mean(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    return np.mean(x, axis=axis)
+
+
+def _rms(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
+# metric name -> vectorised statistic over the per-episode values (default: the mean)
+STATISTICS: dict[str, Callable[..., np.ndarray]] = {"rms_final_distance": _rms}
+# per-episode value each aggregate metric is computed from (default: itself)
+SOURCE = {"rms_final_distance": "final_distance"}
+
+
+def tracking_metrics(path: np.ndarray, start: np.ndarray, target: np.ndarray) -> dict[str, float]:
+    """Metrics of one tracking episode from its CoM path [T, 2]."""
+    direction = (target - start) / np.linalg.norm(target - start)
+    rel = path - start
+    lateral = np.abs(direction[0] * rel[:, 1] - direction[1] * rel[:, 0])
+    final = float(np.linalg.norm(path[-1] - target))
+    return {
+        "final_distance": final,
+        "success": float(final < SUCCESS_RADIUS),
+        "lateral_deviation": float(lateral.mean()),
+        "progress": float(direction @ rel[-1]),
+    }
+
+
+def turning_metrics(
+    yaw0: float, yaw1: float, start: np.ndarray, end: np.ndarray, seconds: float, sign: float
+) -> dict[str, float]:
+    """Metrics of one turning episode: signed yaw rate (deg/s, > 0 = the asked direction), CoM drift (m)."""
+    return {
+        "yaw_rate_deg_s": sign * math.degrees(yaw1 - yaw0) / seconds,
+        "com_drift": float(np.linalg.norm(end - start)),
+    }
+
+
+def aggregate(values: dict[str, Sequence[float]], seed: int) -> dict[str, dict[str, float]]:
+    """Mean (or the metric's statistic) with a 95 % percentile-bootstrap interval (scipy.stats.bootstrap)."""
+    names = list(values) + [name for name, src in SOURCE.items() if src in values]
+    out: dict[str, dict[str, float]] = {}
+    for name in names:
+        data = np.asarray(values[SOURCE.get(name, name)], dtype=float)
+        stat = STATISTICS.get(name, _mean)
+        point = float(stat(data))
+        if len(data) < 2 or np.all(data == data[0]):
+            low = high = point  # no spread to resample
+        else:
+            res = stats.bootstrap(
+                (data,),
+                stat,
+                vectorized=True,
+                n_resamples=BOOTSTRAP_RESAMPLES,
+                confidence_level=CONFIDENCE,
+                method="percentile",
+                rng=np.random.default_rng(seed),
+            )
+            low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        out[name] = {"mean": point, "ci_low": low, "ci_high": high}
+    return out

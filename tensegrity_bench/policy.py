@@ -1,0 +1,196 @@
+"""The policy file: a TorchScript module plus a ``tbench.json`` extra file. Any framework can write one.
+
+``tbench.json`` = {"format": 1, "obs_mode": "flat" | "graph", "task": ..., "bars": N trained on,
+"algo": ..., "name": ...}.
+
+* flat: ``forward(obs: Tensor[B, D]) -> Tensor[B, A]``, D and A those of the env at ``bars``;
+* graph: ``forward(nodes: Tensor[B, V, 8], edges: Tensor[B, E, 4], edge_index: Tensor[2, E] (int64),
+  active_edges: Tensor[A] (int64)) -> Tensor[B, A]``, with the env's graph observation and static
+  graph (``env.unwrapped.edge_index`` / ``active_edges``), so one file runs on any N.
+
+Actions are in [-1, 1], float32. Helpers here save a ``torch.nn.Module`` or a Stable-Baselines3
+model in this format and load and check any such file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+POLICY_FORMAT = 1
+OBS_MODES = ("flat", "graph")
+META_FILE = "tbench.json"
+
+
+class PolicyError(ValueError):
+    """A policy file that cannot be used, with a one-line reason."""
+
+
+@dataclass(frozen=True)
+class PolicyMeta:
+    """The ``tbench.json`` record of a policy file."""
+
+    obs_mode: str
+    task: str
+    bars: int
+    algo: str
+    name: str
+    format: int = POLICY_FORMAT
+
+    @classmethod
+    def from_json(cls, text: str, source: str) -> PolicyMeta:
+        try:
+            raw = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise PolicyError(f"{source}: tbench.json is not valid JSON ({err.msg})") from None
+        if not isinstance(raw, dict):
+            raise PolicyError(f"{source}: tbench.json must be a JSON object")
+        missing = [k for k in ("format", "obs_mode", "task", "bars", "algo", "name") if k not in raw]
+        if missing:
+            raise PolicyError(f"{source}: tbench.json lacks {', '.join(missing)}")
+        if raw["format"] != POLICY_FORMAT:
+            raise PolicyError(f"{source}: tbench.json format must be {POLICY_FORMAT}, got {raw['format']!r}")
+        if raw["obs_mode"] not in OBS_MODES:
+            raise PolicyError(f"{source}: obs_mode must be 'flat' or 'graph', got {raw['obs_mode']!r}")
+        if isinstance(raw["bars"], bool) or not isinstance(raw["bars"], int) or raw["bars"] < 3:
+            raise PolicyError(f"{source}: bars must be a whole number >= 3, got {raw['bars']!r}")
+        for key in ("task", "algo", "name"):
+            if not isinstance(raw[key], str):
+                raise PolicyError(f"{source}: {key} must be a string, got {raw[key]!r}")
+        return cls(raw["obs_mode"], raw["task"], raw["bars"], raw["algo"], raw["name"], raw["format"])
+
+
+def sha256_of(path: Path) -> str:
+    """Hex SHA-256 of a file."""
+    digest = hashlib.sha256()
+    with path.open("rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+class Policy:
+    """A loaded, checked policy file; ``act`` maps a batch of env observations to actions."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise PolicyError(f"policy file {self.path} does not exist")
+        extra = {META_FILE: ""}
+        try:
+            self.module = torch.jit.load(str(self.path), map_location="cpu", _extra_files=extra)
+        except Exception:  # torch raises RuntimeError or ValueError with multi-line C++ traces
+            raise PolicyError(f"{self.path} is not a TorchScript file (save it with torch.jit.save)") from None
+        if not extra[META_FILE]:
+            raise PolicyError(f"{self.path} has no tbench.json extra file (see `tensegrity_bench.policy`)")
+        self.meta = PolicyMeta.from_json(extra[META_FILE], str(self.path))
+        self.module.eval()
+        self.sha256 = sha256_of(self.path)
+        self._graph: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    def bind(self, env: Any) -> None:
+        """Check that this policy fits ``env`` (a TensegrityEnv) and remember its static graph."""
+        base = env.unwrapped
+        if self.meta.obs_mode == "flat" and base.bars != self.meta.bars:
+            raise PolicyError(
+                f"{self.path.name} is a flat policy for {self.meta.bars} bars; it cannot act on {base.bars} bars "
+                "(only graph policies transfer across morphologies)"
+            )
+        if base.obs_mode != self.meta.obs_mode:
+            raise PolicyError(f"{self.path.name} needs obs_mode {self.meta.obs_mode!r}, the env has {base.obs_mode!r}")
+        self._graph = (torch.as_tensor(base.edge_index), torch.as_tensor(base.active_edges))
+        self._n_act = int(base.action_space.shape[0])
+
+    @torch.no_grad()
+    def act(self, obs: Any) -> np.ndarray:
+        """Actions [B, A] for a batch of observations (flat [B, D] or graph dict of [B, ...]).
+
+        Raises:
+            PolicyError: wrong output shape or values outside [-1, 1] (NaN is returned as is, for the
+                caller to flag the episode).
+        """
+        if self._graph is None:
+            raise PolicyError("call bind(env) before act()")
+        try:
+            if self.meta.obs_mode == "flat":
+                out = self.module(torch.as_tensor(obs, dtype=torch.float32))
+            else:
+                nodes = torch.as_tensor(obs["nodes"], dtype=torch.float32)
+                edges = torch.as_tensor(obs["edges"], dtype=torch.float32)
+                out = self.module(nodes, edges, *self._graph)
+        except Exception as err:
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise PolicyError(f"{self.path.name} failed on the env's observation: {first}") from None
+        actions = out.detach().cpu().numpy()
+        batch = len(obs) if self.meta.obs_mode == "flat" else len(obs["nodes"])
+        if actions.shape != (batch, self._n_act):
+            raise PolicyError(
+                f"{self.path.name} returned actions of shape {actions.shape}, expected ({batch}, {self._n_act})"
+            )
+        finite = np.isfinite(actions)
+        if np.any(np.abs(actions[finite]) > 1.0 + 1e-6):
+            raise PolicyError(
+                f"{self.path.name} returned actions outside [-1, 1] (max |a| = {np.abs(actions[finite]).max():.3g})"
+            )
+        return actions.astype(np.float32)
+
+
+def save_policy(
+    module: torch.nn.Module | torch.jit.ScriptModule,
+    path: str | os.PathLike[str],
+    meta: PolicyMeta,
+    example: Any = None,
+) -> Path:
+    """Save ``module`` (scripted, or traced on ``example`` if scripting fails) as a policy file, atomically."""
+    if meta.obs_mode not in OBS_MODES:
+        raise PolicyError(f"obs_mode must be 'flat' or 'graph', got {meta.obs_mode!r}")
+    if isinstance(module, torch.jit.ScriptModule):
+        scripted = module
+    else:
+        module = module.eval()
+        try:
+            scripted = torch.jit.script(module)
+        except Exception:
+            if example is None:
+                raise
+            scripted = torch.jit.trace(module, example)
+    out = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=out.parent if str(out.parent) else ".", prefix=f".{out.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        torch.jit.save(scripted, tmp, _extra_files={META_FILE: json.dumps(asdict(meta), sort_keys=True)})
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return out
+
+
+class _SB3Deterministic(torch.nn.Module):
+    """A Stable-Baselines3 policy's deterministic action, clamped to [-1, 1]."""
+
+    def __init__(self, policy: torch.nn.Module) -> None:
+        super().__init__()
+        self.policy = policy
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.clamp(self.policy._predict(obs, deterministic=True), -1.0, 1.0)
+
+
+def export_sb3(model: Any, path: str | os.PathLike[str], task: str, bars: int, name: str) -> Path:
+    """Export a Stable-Baselines3 model trained on a flat tbench env as a policy file (traced)."""
+    policy = model.policy.to("cpu").eval()
+    dim = int(np.prod(model.observation_space.shape))
+    example = torch.zeros(2, dim)
+    meta = PolicyMeta("flat", task, bars, type(model).__name__.lower(), name)
+    with torch.no_grad():
+        traced = torch.jit.trace(_SB3Deterministic(policy), example, check_trace=False)
+    return save_policy(traced, path, meta)

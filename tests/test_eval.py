@@ -1,0 +1,164 @@
+"""`tbench eval`: any policy file in the documented format, every suite, clear errors, same seed -> same file."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+import torch
+
+from tensegrity_bench.evaluation.suites import SUITES, get_suite, quick
+from tensegrity_bench.perturbations import PERTURBATIONS
+from tensegrity_bench.policy import Policy
+
+from .test_cli import run_cli
+
+
+class FlatPolicy(torch.nn.Module):
+    """What a user writes in plain torch: obs [B, 38] -> actions [B, 6] in [-1, 1]."""
+
+    def __init__(self, dim: int = 38, actions: int = 6, scale: float = 1.0) -> None:
+        super().__init__()
+        torch.manual_seed(0)
+        self.net = torch.nn.Sequential(torch.nn.Linear(dim, 16), torch.nn.Tanh(), torch.nn.Linear(16, actions))
+        self.scale = scale
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.scale * torch.tanh(self.net(obs))
+
+
+class EdgePolicy(torch.nn.Module):
+    """A minimal size-agnostic graph policy: one linear layer on (V_i, V_j, E_ij) of each active edge."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        torch.manual_seed(0)
+        self.head = torch.nn.Linear(8 + 8 + 4, 1)
+
+    def forward(self, nodes: torch.Tensor, edges: torch.Tensor, edge_index: torch.Tensor, active: torch.Tensor):
+        src, dst = edge_index[0, active], edge_index[1, active]
+        x = torch.cat([nodes[:, src], nodes[:, dst], edges[:, active]], dim=-1)
+        return torch.tanh(self.head(x)).squeeze(-1)
+
+
+def write(path: Path, module: torch.nn.Module, **meta) -> Path:
+    record = {"format": 1, "obs_mode": "flat", "task": "tracking", "bars": 3, "algo": "test", "name": path.stem}
+    record.update(meta)
+    torch.jit.save(torch.jit.script(module), str(path), _extra_files={"tbench.json": json.dumps(record)})
+    return path
+
+
+def test_flat_policy_through_the_quick_robustness_suite(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    policy = write(tmp_path / "flat.pt", FlatPolicy())
+    out = tmp_path / "results" / "rob.json"
+    assert run_cli(["eval", str(policy), "--suite", "robustness", "--quick", "--out", str(out)], monkeypatch) == 0
+    results = json.loads(out.read_text())
+    assert results["suite"] == "robustness" and results["suite_version"] == 1 and results["quick"]
+    assert results["policy"]["sha256"] == Policy(policy).sha256
+    assert {c["perturbation"] for c in results["cells"]} == set(PERTURBATIONS)
+    assert len(results["cells"]) == len(get_suite("robustness").cells)
+    for cell in results["cells"]:
+        assert cell["episodes"] == 2 and not cell["flagged"]
+        for m in cell["metrics"].values():
+            assert all(math.isfinite(m[k]) for k in ("mean", "ci_low", "ci_high"))
+            assert m["ci_low"] <= m["mean"] <= m["ci_high"] + 1e-12
+
+
+def test_graph_policy_runs_cross_morphology_and_trajectory(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    policy = write(tmp_path / "graph.pt", EdgePolicy(), obs_mode="graph")
+    out = tmp_path / "cross.json"
+    assert run_cli(["eval", str(policy), "--suite", "cross-morphology", "--quick", "--out", str(out)], monkeypatch) == 0
+    cells = json.loads(out.read_text())["cells"]
+    assert [c["bars"] for c in cells] == [3, 4, 5]
+    out = tmp_path / "traj.json"
+    args = ["eval", "--policy", f"tracking={policy}", "--policy", f"turn-ccw={policy}", "--policy", f"turn-cw={policy}"]
+    assert run_cli([*args, "--suite", "trajectory", "--quick", "--out", str(out)], monkeypatch) == 0
+    results = json.loads(out.read_text())
+    assert {c["task"] for c in results["cells"]} == {"infinity", "spiral", "flower"}
+    assert set(results["primitives"]) == {"tracking", "turn-ccw", "turn-cw"}
+    assert all("waypoints_reached" in c["metrics"] for c in results["cells"])
+
+
+def test_same_seed_gives_the_same_results_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    policy = write(tmp_path / "flat.pt", FlatPolicy())
+    texts = []
+    for name in ("a.json", "b.json"):
+        args = ["eval", str(policy), "--suite", "nominal", "--quick", "--seed", "3", "--out", str(tmp_path / name)]
+        assert run_cli(args, monkeypatch) == 0
+        record = json.loads((tmp_path / name).read_text())
+        record.pop("created")
+        record["policy"].pop("path")
+        texts.append(json.dumps(record, sort_keys=True))
+    assert texts[0] == texts[1]
+
+
+def test_in_process_and_worker_runs_agree(tmp_path: Path) -> None:
+    from tensegrity_bench.evaluation.evaluate import evaluate
+
+    policy = Policy(write(tmp_path / "flat.pt", FlatPolicy()))
+    suite = quick(get_suite("nominal"))
+    one = evaluate(suite, {t: policy for t in suite.tasks()}, seed=1, workers=0)
+    two = evaluate(suite, {t: policy for t in suite.tasks()}, seed=1, workers=2)
+    for a, b in zip(one["cells"], two["cells"], strict=True):
+        assert a["per_episode"] == b["per_episode"]
+
+
+def _err(args: list[str], monkeypatch, capsys) -> str:
+    assert run_cli(["eval", *args], monkeypatch) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err
+    return err
+
+
+def test_bad_policy_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    out = tmp_path / "never.json"
+    common = ["--quick", "--out", str(out)]
+    assert "does not exist" in _err([str(tmp_path / "missing.pt"), *common], monkeypatch, capsys)
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a zip")
+    assert "not a TorchScript file" in _err([str(junk), *common], monkeypatch, capsys)
+    bare = tmp_path / "bare.pt"
+    torch.jit.save(torch.jit.script(FlatPolicy()), str(bare))
+    assert "no tbench.json" in _err([str(bare), *common], monkeypatch, capsys)
+    bad = tmp_path / "bad.pt"
+    torch.jit.save(torch.jit.script(FlatPolicy()), str(bad), _extra_files={"tbench.json": "{not json"})
+    assert "not valid JSON" in _err([str(bad), *common], monkeypatch, capsys)
+    wrong = write(tmp_path / "wrong.pt", FlatPolicy(), obs_mode="pixels")
+    assert "obs_mode must be" in _err([str(wrong), *common], monkeypatch, capsys)
+    flat = write(tmp_path / "flat.pt", FlatPolicy())
+    assert "cannot act on 4 bars" in _err([str(flat), "--suite", "cross-morphology", *common], monkeypatch, capsys)
+    shape = write(tmp_path / "shape.pt", FlatPolicy(actions=5))
+    assert "shape" in _err([str(shape), *common], monkeypatch, capsys)
+    loud = write(tmp_path / "loud.pt", FlatPolicy(scale=3.0))
+    assert "outside [-1, 1]" in _err([str(loud), *common], monkeypatch, capsys)
+    dim = write(tmp_path / "dim.pt", FlatPolicy(dim=40))
+    assert "failed on the env's observation" in _err([str(dim), *common], monkeypatch, capsys)
+    assert "unknown suite" in _err([str(flat), "--suite", "hard", *common], monkeypatch, capsys)
+    assert "--policy takes TASK=FILE" in _err(["--policy", "dance=x.pt", *common], monkeypatch, capsys)
+    assert not out.exists()
+
+
+class NaNPolicy(torch.nn.Module):
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.full((obs.shape[0], 6), float("nan"))
+
+
+def test_nan_actions_flag_the_episode_and_the_run_finishes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    policy = write(tmp_path / "nan.pt", NaNPolicy())
+    out = tmp_path / "nan.json"
+    assert run_cli(["eval", str(policy), "--suite", "nominal", "--quick", "--out", str(out)], monkeypatch) == 0
+    cells = json.loads(out.read_text())["cells"]
+    assert all(len(c["flagged"]) == c["episodes"] for c in cells)
+    assert "non-finite action" in cells[0]["flagged"][0]["flags"][0]
+
+
+def test_every_registered_suite_is_frozen_and_named() -> None:
+    for name in SUITES:
+        suite = get_suite(name)
+        keys = [c.key for c in suite.cells]
+        assert len(keys) == len(set(keys)), f"{name} has duplicate cells"
+        assert suite.version >= 1
+    assert len(get_suite("cross-morphology").cells) == 3
+    assert all(c.episodes == 100 for c in get_suite("cross-morphology").cells)
