@@ -7,11 +7,12 @@ import sys
 import typer
 
 from tensegrity_bench import __version__
-from tensegrity_bench.cli.bench import bench_env
+from tensegrity_bench.cli.bench import bench, bench_env
 from tensegrity_bench.cli.errors import UserError
 from tensegrity_bench.cli.evaluate import eval_cmd, info
 from tensegrity_bench.cli.generate import generate
 from tensegrity_bench.cli.render import rollout, view
+from tensegrity_bench.cli.train import train
 
 app = typer.Typer(
     name="tbench",
@@ -21,11 +22,13 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.command(name="generate")(generate)
+app.command(name="bench")(bench)
 app.command(name="bench-env")(bench_env)
 app.command(name="view")(view)
 app.command(name="rollout")(rollout)
 app.command(name="eval")(eval_cmd)
 app.command(name="info")(info)
+app.command(name="train")(train)
 
 
 def _version(value: bool) -> None:

@@ -1,4 +1,4 @@
-"""``tbench bench-env``: env steps/s against bare MuJoCo on the same model, printed as a ratio."""
+"""``tbench bench`` (training speed, side by side) and ``tbench bench-env`` (env overhead over MuJoCo)."""
 
 from __future__ import annotations
 
@@ -41,4 +41,32 @@ def bench_env(
             f"{r.env_steps_per_s:,.0f}",
             f"{100 * r.overhead:+.1f} %",
         )
+    Console().print(table)
+
+
+def bench(
+    steps: Annotated[int, typer.Option(help="Timed env steps per side (after a 300-step warm-up).")] = 500,
+    threads: Annotated[int, typer.Option(help="Torch threads.")] = 2,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
+) -> None:
+    """Training steps/s of G-SAC-2 (fast vs naive actor), M-SAC vs SB3 SAC, and G-SAC-2 inference p50."""
+    from tensegrity_bench.bench.training import measure
+
+    if steps < 1 or threads < 1:
+        raise UserError(f"--steps and --threads must be >= 1, got {steps} and {threads}")
+    result = measure(steps, threads)
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    table = Table(title=f"training speed, 3-bar tracking, batch 128, UTD 1, {threads} threads, {steps} steps each")
+    table.add_column("figure")
+    table.add_column("value", justify="right")
+    table.add_column("goal", justify="right")
+    table.add_row("G-SAC-2 steps/s", f"{result['gsac2_steps_per_s']:.1f}", ">= 150")
+    table.add_row("G-SAC-2 naive edge-MLP steps/s", f"{result['gsac2_naive_steps_per_s']:.1f}", "")
+    table.add_row("  ratio fast / naive", f"{result['gsac2_vs_naive']:.2f}x", ">= 4x")
+    table.add_row("M-SAC steps/s", f"{result['msac_steps_per_s']:.1f}", "")
+    table.add_row("SB3 SAC steps/s", f"{result['sb3_sac_steps_per_s']:.1f}", "")
+    table.add_row("  ratio M-SAC / SB3 SAC", f"{result['msac_vs_sb3_sac']:.2f}x", ">= 3x")
+    table.add_row("G-SAC-2 inference p50 (1 obs)", f"{result['inference_p50_us']:.0f} us", "<= 100 us")
     Console().print(table)

@@ -1,0 +1,105 @@
+"""A training run's directory: config.json, curve.csv, checkpoints, policy.pt; shared by every algorithm.
+
+Layout of ``DIR``:
+    config.json      the full config (algorithm, task, bars, seed, hyper-parameters, tbench version)
+    curve.csv        one row per finished episode (step, wall_time_s, episodic_return, ...) and per eval
+    checkpoint/      the latest checkpoint (written to a temporary folder, then renamed into place)
+    policy.pt        the exported policy file (see tensegrity_bench.policy)
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+CURVE_FIELDS = (
+    "step",
+    "wall_time_s",
+    "episodic_return",
+    "episode_length",
+    "eval_return",
+    "sps",
+    "loss_q",
+    "loss_pi",
+    "alpha",
+)
+MARKER = "config.json"
+
+
+class RunDirError(ValueError):
+    """A run directory that cannot be used (one-line message)."""
+
+
+def write_config(run: Path, config: Any) -> None:
+    """Create ``run`` and write config.json (refuses a directory that already holds a run)."""
+    if (run / MARKER).exists():
+        raise RunDirError(f"{run} already holds a run; use --resume {run} to continue it or choose another --out")
+    run.mkdir(parents=True, exist_ok=True)
+    (run / MARKER).write_text(json.dumps(asdict(config), indent=1, sort_keys=True) + "\n")
+
+
+def read_config(run: Path) -> dict[str, Any]:
+    """config.json of an existing run, checked to be one of ours."""
+    if not run.is_dir():
+        raise RunDirError(f"--resume {run}: no such directory")
+    path = run / MARKER
+    if not path.is_file():
+        raise RunDirError(f"--resume {run}: not a tbench run directory (no config.json)")
+    try:
+        config = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        raise RunDirError(f"--resume {run}: config.json is not valid JSON") from None
+    if not isinstance(config, dict) or "algo" not in config:
+        raise RunDirError(f"--resume {run}: config.json is not a tbench training config")
+    return config
+
+
+class Curve:
+    """Appends rows to curve.csv; on resume, drops rows newer than the checkpoint first."""
+
+    def __init__(self, run: Path, resume_step: int | None = None) -> None:
+        self.path = run / "curve.csv"
+        rows: list[dict[str, str]] = []
+        if resume_step is not None and self.path.exists():
+            with self.path.open(newline="") as fh:
+                rows = [r for r in csv.DictReader(fh) if int(r["step"]) <= resume_step]
+        self._rewrite(rows)
+
+    def _rewrite(self, rows: list[dict[str, str]]) -> None:
+        tmp = self.path.with_suffix(".csv.tmp")
+        with tmp.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=CURVE_FIELDS)
+            writer.writeheader()
+            writer.writerows(rows)
+        os.replace(tmp, self.path)
+
+    def append(self, **row: Any) -> None:
+        with self.path.open("a", newline="") as fh:
+            csv.DictWriter(fh, fieldnames=CURVE_FIELDS).writerow({k: row.get(k, "") for k in CURVE_FIELDS})
+
+
+def new_staging(run: Path) -> Path:
+    """An empty ``run/checkpoint.tmp`` to write the next checkpoint into."""
+    staging = run / "checkpoint.tmp"
+    if staging.exists():
+        shutil.rmtree(staging)
+    staging.mkdir()
+    return staging
+
+
+def commit_checkpoint(run: Path, staging: Path) -> None:
+    """Replace ``run/checkpoint`` by the fully written ``staging`` folder (the old one stays until then)."""
+    final = run / "checkpoint"
+    old = run / "checkpoint.old"
+    if old.exists():
+        shutil.rmtree(old)
+    if final.exists():
+        final.rename(old)
+    staging.rename(final)
+    if old.exists():
+        shutil.rmtree(old)

@@ -1,0 +1,338 @@
+"""Soft Actor-Critic, one core for G-SAC (graph actor) and M-SAC (MLP actor), paper Tables I-II.
+
+Read top to bottom: the config, the agent (sampling, one update), the training loop with curve,
+checkpoints and resume, and the export to a policy file. Shared pieces live in their own modules
+(networks, replay, graph_batch, rundir).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from tensegrity_bench import __version__
+from tensegrity_bench.baselines import rundir
+from tensegrity_bench.baselines.graph_batch import GraphFeaturizer
+from tensegrity_bench.baselines.networks import GraphActor, GraphPlan, MLPActor, TwinCritic
+from tensegrity_bench.baselines.replay import ReplayBuffer
+from tensegrity_bench.envs import ENV_IDS
+from tensegrity_bench.policy import PolicyMeta, save_policy
+
+TASK_IDS = {task: env_id for env_id, task in ENV_IDS.items()}
+LOG_2 = math.log(2.0)
+
+
+@dataclass
+class SACConfig:
+    """Everything that defines a SAC run (written to config.json)."""
+
+    algo: str = "g-sac"  # "g-sac" (graph actor) or "m-sac" (MLP actor)
+    task: str = "tracking"  # tracking, turn-ccw, turn-cw
+    bars: int = 3  # morphology trained on
+    steps: int = 100_000  # env steps in total
+    seed: int = 0  # seeds torch, numpy and every episode
+    layers: int = 2  # G-SAC message-passing layers (1, 2 or 3)
+    hidden: int = 128  # d_h of every network (paper Table II)
+    lr: float = 3e-4  # all optimizers (paper Table I)
+    gamma: float = 0.99  # discount
+    tau: float = 0.005  # target-critic Polyak rate
+    batch_size: int = 128
+    buffer_size: int = 1_000_000
+    warmup: int = 256  # uniform random actions before the first update
+    updates_per_step: int = 1
+    log_std_bounds: tuple[float, float] = (-20.0, 2.0)  # fixed by networks.LOG_STD_MIN/MAX
+    eval_every: int = 10_000  # env steps between deterministic evaluation episodes
+    checkpoint_minutes: float = 5.0  # wall-clock minutes between checkpoints
+    threads: int = 2  # torch threads
+    tbench_version: str = field(default=__version__)
+
+
+class GraphPolicyNet(nn.Module):
+    """Flat observation -> (mu, log sigma) through the graph featurizer and the fast GNN actor."""
+
+    def __init__(self, actor: GraphActor, env: Any) -> None:
+        super().__init__()
+        base = env.unwrapped
+        self.actor = actor
+        self.edge_index = torch.as_tensor(base.edge_index)
+        self.active_edges = torch.as_tensor(base.active_edges)
+        self.featurize = GraphFeaturizer(torch.as_tensor(base.edge_index), torch.as_tensor(base.edge_type))
+        self.plan = GraphPlan(torch.as_tensor(base.edge_index), torch.as_tensor(base.active_edges))
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        nodes, edges = self.featurize(obs)
+        if not self.actor.fast:  # the straightforward edge-MLP evaluation, for benchmarks and tests
+            return self.actor(nodes, edges, self.edge_index, self.active_edges)
+        return self.actor.planned(nodes, edges, self.plan)
+
+
+class SACAgent:
+    """Actor, twin critic and target, temperature, optimizers; ``update`` is one SAC gradient step."""
+
+    def __init__(self, config: SACConfig, env: Any, naive: bool = False) -> None:
+        self.config = config
+        obs_dim = int(np.prod(env.observation_space.shape))
+        act_dim = int(env.action_space.shape[0])
+        if config.algo == "g-sac":
+            self.actor: nn.Module = GraphPolicyNet(GraphActor(config.layers, config.hidden, fast=not naive), env)
+        else:
+            self.actor = MLPActor(obs_dim, act_dim, config.hidden)
+        self.critic = TwinCritic(obs_dim, act_dim, config.hidden)
+        self.critic_target = TwinCritic(obs_dim, act_dim, config.hidden)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
+        self.log_alpha = torch.zeros(1, requires_grad=True)
+        self.target_entropy = -float(act_dim)  # paper Table I: -|A|
+        self.opt_pi = torch.optim.Adam(self.actor.parameters(), lr=config.lr, fused=True)
+        self.opt_q = torch.optim.Adam(self.critic.parameters(), lr=config.lr, fused=True)
+        self.opt_alpha = torch.optim.Adam([self.log_alpha], lr=config.lr, fused=True)
+        self._critic_params = list(self.critic.parameters())
+        self._target_params = list(self.critic_target.parameters())
+
+    def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """tanh-squashed Gaussian action and its log-probability (with the tanh Jacobian)."""
+        mu, log_std = self.actor(obs)
+        std = log_std.exp()
+        noise = torch.randn_like(mu)
+        u = mu + std * noise
+        # log N(u; mu, std) - log(1 - tanh(u)^2), the latter as 2 (log 2 - u - softplus(-2u)) for stability
+        log_prob = -0.5 * noise.square() - log_std - 0.5 * math.log(2 * math.pi)
+        log_prob = log_prob - 2.0 * (LOG_2 - u - F.softplus(-2.0 * u))
+        return torch.tanh(u), log_prob.sum(dim=-1)
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
+        """One action for one observation."""
+        x = torch.from_numpy(np.asarray(obs, dtype=np.float32)).unsqueeze(0)
+        if deterministic:
+            return torch.tanh(self.actor(x)[0])[0].numpy()
+        return self.sample(x)[0][0].numpy()
+
+    def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
+        """One gradient step of critic, actor and temperature, then the Polyak update (no .item())."""
+        obs, action, reward, next_obs, terminated = batch
+        cfg = self.config
+        alpha = self.log_alpha.detach().exp()
+        with torch.no_grad():
+            next_action, next_logp = self.sample(next_obs)
+            target_q = self.critic_target(next_obs, next_action).min(dim=0).values - alpha * next_logp
+            y = reward + cfg.gamma * (1.0 - terminated) * target_q
+        q = self.critic(obs, action)
+        loss_q = (q - y).square().mean(dim=1).sum()
+        self.opt_q.zero_grad(set_to_none=True)
+        loss_q.backward()
+        self.opt_q.step()
+
+        self.critic.requires_grad_(False)  # the actor loss needs dQ/da, not critic weight gradients
+        new_action, logp = self.sample(obs)
+        loss_pi = (alpha * logp - self.critic(obs, new_action).min(dim=0).values).mean()
+        self.opt_pi.zero_grad(set_to_none=True)
+        loss_pi.backward()
+        self.opt_pi.step()
+        self.critic.requires_grad_(True)
+
+        loss_alpha = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
+        self.opt_alpha.zero_grad(set_to_none=True)
+        loss_alpha.backward()
+        self.opt_alpha.step()
+
+        with torch.no_grad():
+            torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)
+        return {"loss_q": loss_q.detach(), "loss_pi": loss_pi.detach(), "alpha": alpha}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "opt_pi": self.opt_pi.state_dict(),
+            "opt_q": self.opt_q.state_dict(),
+            "opt_alpha": self.opt_alpha.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.critic_target.load_state_dict(state["critic_target"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        self.opt_pi.load_state_dict(state["opt_pi"])
+        self.opt_q.load_state_dict(state["opt_q"])
+        self.opt_alpha.load_state_dict(state["opt_alpha"])
+
+
+class ExportedGraphPolicy(nn.Module):
+    """The policy-file module of a G-SAC actor: the documented graph signature, deterministic tanh(mu)."""
+
+    def __init__(self, actor: GraphActor) -> None:
+        super().__init__()
+        self.layers = actor.layers
+        self.head1, self.head2 = actor.head1, actor.head2
+
+    def forward(
+        self, nodes: torch.Tensor, edges: torch.Tensor, edge_index: torch.Tensor, active: torch.Tensor
+    ) -> torch.Tensor:
+        src, dst = edge_index[0], edge_index[1]
+        v = nodes
+        for layer in self.layers:
+            v = layer.naive(v, edges, src, dst)
+        v_src = v.index_select(1, src.index_select(0, active))
+        v_dst = v.index_select(1, dst.index_select(0, active))
+        hid = F.relu(self.head1(torch.cat([v_src, v_dst, edges.index_select(1, active)], dim=-1)))
+        return torch.tanh(self.head2(hid)[..., 0])
+
+
+class ExportedFlatPolicy(nn.Module):
+    """The policy-file module of an M-SAC actor: deterministic tanh(mu) of the flat observation."""
+
+    def __init__(self, actor: MLPActor) -> None:
+        super().__init__()
+        self.net, self.act_dim = actor.net, actor.act_dim
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(obs)[..., : self.act_dim])
+
+
+def export(agent: SACAgent, path: Path, name: str) -> Path:
+    """Write the agent's deterministic policy as a tbench policy file."""
+    cfg = agent.config
+    if cfg.algo == "g-sac":
+        module: nn.Module = ExportedGraphPolicy(agent.actor.actor)
+        meta = PolicyMeta("graph", cfg.task, cfg.bars, f"g-sac-{cfg.layers}", name)
+    else:
+        module = ExportedFlatPolicy(agent.actor)
+        meta = PolicyMeta("flat", cfg.task, cfg.bars, "m-sac", name)
+    return save_policy(module, path, meta)
+
+
+def _episode_seed(seed: int, episode: int, stream: int = 0) -> int:
+    return int(np.random.SeedSequence([seed, stream, episode]).generate_state(1)[0])
+
+
+def train(
+    config: SACConfig,
+    run: Path,
+    resume: bool = False,
+    on_progress: Callable[[int, float, float | None], None] | None = None,
+) -> Path:
+    """Train, writing curve.csv and checkpoints into ``run``; returns the exported policy path.
+
+    ``on_progress(step, steps_per_s, recent_return)`` is called after every episode.
+    """
+    torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    env = gym.make(TASK_IDS[config.task], bars=config.bars)
+    eval_env = gym.make(TASK_IDS[config.task], bars=config.bars)
+    agent = SACAgent(config, env)
+    buffer = ReplayBuffer(
+        min(config.buffer_size, config.steps), *env.observation_space.shape, env.action_space.shape[0]
+    )
+    rng = np.random.default_rng(config.seed)
+    step = episode = 0
+    wall_offset = 0.0
+    if resume:
+        state = torch.load(run / "checkpoint" / "state.pt", weights_only=False)
+        agent.load_state_dict(state["agent"])
+        buffer.load(run / "checkpoint" / "replay.npz")
+        rng.bit_generator.state = state["numpy_rng"]
+        torch.set_rng_state(state["torch_rng"])
+        step, episode, wall_offset = state["step"], state["episode"], state["wall_time_s"]
+    curve = rundir.Curve(run, resume_step=step if resume else None)
+
+    start = time.perf_counter()
+    last_checkpoint = start
+    obs, _ = env.reset(seed=_episode_seed(config.seed, episode))
+    ep_return, ep_len, recent = 0.0, 0, []
+    losses: dict[str, torch.Tensor] = {}
+    sps_mark, sps_step = start, step
+    while step < config.steps:
+        if step < config.warmup:
+            action = rng.uniform(-1.0, 1.0, size=env.action_space.shape).astype(np.float32)
+        else:
+            action = agent.act(obs, deterministic=False)
+        next_obs, reward, terminated, truncated, _ = env.step(action)
+        buffer.add(obs, action, reward, next_obs, terminated)
+        obs = next_obs
+        ep_return += float(reward)
+        ep_len += 1
+        step += 1
+        if step >= config.warmup:
+            for _ in range(config.updates_per_step):
+                losses = agent.update(buffer.sample(config.batch_size, rng))
+        if terminated or truncated:
+            episode += 1
+            now = time.perf_counter()
+            sps = (step - sps_step) / max(now - sps_mark, 1e-9)
+            sps_mark, sps_step = now, step
+            recent = [*recent[-9:], ep_return]
+            curve.append(
+                step=step,
+                wall_time_s=round(wall_offset + now - start, 3),
+                episodic_return=round(ep_return, 4),
+                episode_length=ep_len,
+                sps=round(sps, 1),
+                **{k: round(float(v), 5) for k, v in losses.items()},
+            )
+            if on_progress is not None:
+                on_progress(step, sps, float(np.mean(recent)))
+            obs, _ = env.reset(seed=_episode_seed(config.seed, episode))
+            ep_return, ep_len = 0.0, 0
+        if step % config.eval_every == 0 or step == config.steps:
+            curve.append(
+                step=step,
+                wall_time_s=round(wall_offset + time.perf_counter() - start, 3),
+                eval_return=round(evaluate_return(agent, eval_env, _episode_seed(config.seed, step, 1)), 4),
+            )
+        if time.perf_counter() - last_checkpoint > 60 * config.checkpoint_minutes and ep_len == 0:
+            _checkpoint(run, agent, buffer, rng, step, episode, wall_offset + time.perf_counter() - start)
+            last_checkpoint = time.perf_counter()
+    _checkpoint(run, agent, buffer, rng, step, episode, wall_offset + time.perf_counter() - start)
+    env.close()
+    eval_env.close()
+    return export(agent, run / "policy.pt", run.name)
+
+
+def evaluate_return(agent: SACAgent, env: Any, seed: int) -> float:
+    """Return of one deterministic episode."""
+    obs, _ = env.reset(seed=seed)
+    total, done = 0.0, False
+    while not done:
+        obs, reward, terminated, truncated, _ = env.step(agent.act(obs, deterministic=True))
+        total += float(reward)
+        done = terminated or truncated
+    return total
+
+
+def _checkpoint(
+    run: Path,
+    agent: SACAgent,
+    buffer: ReplayBuffer,
+    rng: np.random.Generator,
+    step: int,
+    episode: int,
+    wall_time_s: float,
+) -> None:
+    """Checkpoints are taken between episodes, so a resumed run starts the next episode afresh."""
+    staging = rundir.new_staging(run)
+    state = {
+        "agent": agent.state_dict(),
+        "numpy_rng": rng.bit_generator.state,
+        "torch_rng": torch.get_rng_state(),
+        "step": step,
+        "episode": episode,
+        "wall_time_s": wall_time_s,
+    }
+    torch.save(state, staging / "state.pt")
+    buffer.save(staging / "replay.npz")
+    rundir.commit_checkpoint(run, staging)

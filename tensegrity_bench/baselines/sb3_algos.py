@@ -1,0 +1,156 @@
+"""PPO and TD3 through Stable-Baselines3 with the paper's shared settings, on the same envs.
+
+Shared with the SAC runs: learning rate 3e-4, discount 0.99, batch 128, MLP 2 x 128 (ReLU) for
+actor and critic, the same curve.csv / checkpoint / policy.pt layout (see rundir). TD3 also shares
+the replay size, warm-up, Polyak rate and one update per step.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from tensegrity_bench import __version__
+from tensegrity_bench.baselines import rundir
+from tensegrity_bench.baselines.sac import TASK_IDS, _episode_seed
+from tensegrity_bench.policy import export_sb3
+
+
+@dataclass
+class SB3Config:
+    """A PPO or TD3 run (written to config.json)."""
+
+    algo: str = "ppo"  # "ppo" or "td3"
+    task: str = "tracking"
+    bars: int = 3
+    steps: int = 100_000
+    seed: int = 0
+    hidden: int = 128
+    lr: float = 3e-4
+    gamma: float = 0.99
+    batch_size: int = 128
+    buffer_size: int = 1_000_000  # TD3
+    warmup: int = 256  # TD3 learning_starts
+    tau: float = 0.005  # TD3
+    n_steps: int = 2048  # PPO rollout length (SB3 default)
+    eval_every: int = 10_000
+    checkpoint_minutes: float = 5.0
+    threads: int = 2
+    tbench_version: str = field(default=__version__)
+
+
+def _make_model(config: SB3Config, env: gym.Env) -> Any:
+    from stable_baselines3 import PPO, TD3
+
+    net = [config.hidden, config.hidden]
+    common = {"learning_rate": config.lr, "gamma": config.gamma, "batch_size": config.batch_size, "seed": config.seed}
+    if config.algo == "ppo":
+        return PPO("MlpPolicy", env, n_steps=config.n_steps, policy_kwargs={"net_arch": net}, verbose=0, **common)
+    return TD3(
+        "MlpPolicy",
+        env,
+        buffer_size=min(config.buffer_size, config.steps),
+        learning_starts=config.warmup,
+        tau=config.tau,
+        train_freq=1,
+        gradient_steps=1,
+        policy_kwargs={"net_arch": net},
+        verbose=0,
+        **common,
+    )
+
+
+def train_sb3(config: SB3Config, run: Path, resume: bool = False, on_progress: Any = None) -> Path:
+    """Train with SB3, writing the same curve and checkpoints as the SAC runs; returns policy.pt."""
+    from stable_baselines3 import PPO, TD3
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    torch.set_num_threads(config.threads)
+    env = gym.make(TASK_IDS[config.task], bars=config.bars)
+    eval_env = gym.make(TASK_IDS[config.task], bars=config.bars)
+    cls = PPO if config.algo == "ppo" else TD3
+    ckpt = run / "checkpoint"
+    if resume:
+        model = cls.load(ckpt / "model.zip", env=env)
+        if config.algo == "td3":
+            model.load_replay_buffer(ckpt / "replay.pkl")
+        state = torch.load(ckpt / "state.pt", weights_only=False)
+        done_steps, wall_offset, episode = state["step"], state["wall_time_s"], state["episode"]
+    else:
+        model = _make_model(config, env)
+        done_steps, wall_offset, episode = 0, 0.0, 0
+    curve = rundir.Curve(run, resume_step=done_steps if resume else None)
+    start = time.perf_counter()
+
+    class Recorder(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.ep_return, self.ep_len, self.episode = 0.0, 0, episode
+            self.recent: list[float] = []
+            self.mark, self.mark_step, self.last_ckpt = start, done_steps, start
+
+        def _on_step(self) -> bool:
+            step = int(self.model.num_timesteps)
+            self.ep_return += float(self.locals["rewards"][0])
+            self.ep_len += 1
+            if self.locals["dones"][0]:
+                self.episode += 1
+                now = time.perf_counter()
+                sps = (step - self.mark_step) / max(now - self.mark, 1e-9)
+                self.mark, self.mark_step = now, step
+                self.recent = [*self.recent[-9:], self.ep_return]
+                curve.append(
+                    step=step,
+                    wall_time_s=round(wall_offset + now - start, 3),
+                    episodic_return=round(self.ep_return, 4),
+                    episode_length=self.ep_len,
+                    sps=round(sps, 1),
+                )
+                if on_progress is not None:
+                    on_progress(step, sps, float(np.mean(self.recent)))
+                self.ep_return, self.ep_len = 0.0, 0
+                if now - self.last_ckpt > 60 * config.checkpoint_minutes:
+                    _checkpoint(run, self.model, config, step, self.episode, wall_offset + now - start)
+                    self.last_ckpt = now
+            if step % config.eval_every == 0:
+                curve.append(
+                    step=step,
+                    wall_time_s=round(wall_offset + time.perf_counter() - start, 3),
+                    eval_return=round(_eval(self.model, eval_env, _episode_seed(config.seed, step, 1)), 4),
+                )
+            return True
+
+    recorder = Recorder()
+    model.learn(total_timesteps=config.steps - done_steps, callback=recorder, reset_num_timesteps=not resume)
+    _checkpoint(
+        run, model, config, int(model.num_timesteps), recorder.episode, wall_offset + time.perf_counter() - start
+    )
+    env.close()
+    eval_env.close()
+    return export_sb3(model, run / "policy.pt", config.task, config.bars, run.name)
+
+
+def _eval(model: Any, env: gym.Env, seed: int) -> float:
+    obs, _ = env.reset(seed=seed)
+    total, done = 0.0, False
+    while not done:
+        action, _ = model.predict(obs, deterministic=True)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        total += float(reward)
+        done = terminated or truncated
+    return total
+
+
+def _checkpoint(run: Path, model: Any, config: SB3Config, step: int, episode: int, wall_time_s: float) -> None:
+    staging = rundir.new_staging(run)
+    model.save(staging / "model.zip")
+    if config.algo == "td3":
+        model.save_replay_buffer(staging / "replay.pkl")
+    torch.save({"step": step, "episode": episode, "wall_time_s": wall_time_s}, staging / "state.pt")
+    rundir.commit_checkpoint(run, staging)

@@ -1,0 +1,107 @@
+"""Training-speed benchmark: G-SAC-2 (fast and naive actor), M-SAC and Stable-Baselines3 SAC.
+
+Every side runs the same env (3-bar tracking, flat observations) with the same settings (batch 128,
+one update per env step, 2 x 128 networks) in this one process, one after the other, after an
+untimed warm-up that fills the replay buffer and warms the caches. The figures that matter are the
+ratios; absolute steps/s drift with the machine's load.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from tensegrity_bench.baselines.replay import ReplayBuffer
+from tensegrity_bench.baselines.sac import SACAgent, SACConfig, export
+
+WARMUP_STEPS = 300
+
+
+def _sac_steps_per_s(algo: str, steps: int, naive: bool = False, layers: int = 2) -> float:
+    env = gym.make("tbench/Tracking-v0", bars=3)
+    agent = SACAgent(SACConfig(algo=algo, layers=layers), env, naive=naive)
+    buffer = ReplayBuffer(WARMUP_STEPS + steps + 1, *env.observation_space.shape, env.action_space.shape[0])
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=0)
+
+    def run(n: int) -> None:
+        nonlocal obs
+        for _ in range(n):
+            action = agent.act(obs, deterministic=False)
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+            buffer.add(obs, action, reward, next_obs, terminated)
+            obs = env.reset()[0] if terminated or truncated else next_obs
+            if buffer.size >= 256:
+                agent.update(buffer.sample(128, rng))
+
+    run(WARMUP_STEPS)
+    start = time.perf_counter()
+    run(steps)
+    return steps / (time.perf_counter() - start)
+
+
+def _sb3_sac_steps_per_s(steps: int) -> float:
+    from stable_baselines3 import SAC
+
+    env = gym.make("tbench/Tracking-v0", bars=3)
+    model = SAC(
+        "MlpPolicy",
+        env,
+        learning_rate=3e-4,
+        batch_size=128,
+        learning_starts=256,
+        train_freq=1,
+        gradient_steps=1,
+        policy_kwargs={"net_arch": [128, 128]},
+        seed=0,
+        verbose=0,
+    )
+    model.learn(WARMUP_STEPS)
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    return steps / (time.perf_counter() - start)
+
+
+def _inference_p50_us(samples: int = 1000) -> float:
+    """p50 of one G-SAC-2 policy-file call on a single observation (what a robot runs per step)."""
+    import tempfile
+    from pathlib import Path
+
+    from tensegrity_bench.policy import Policy
+
+    env = gym.make("tbench/Tracking-v0", bars=3, obs_mode="graph")
+    agent = SACAgent(SACConfig(algo="g-sac"), gym.make("tbench/Tracking-v0", bars=3))
+    with tempfile.TemporaryDirectory() as tmp:
+        policy = Policy(export(agent, Path(tmp) / "p.pt", "bench"))
+    policy.bind(env)
+    obs, _ = env.reset(seed=0)
+    batch = {k: v[None] for k, v in obs.items()}
+    times = []
+    for k in range(samples + 50):
+        start = time.perf_counter()
+        policy.act(batch)
+        if k >= 50:
+            times.append(time.perf_counter() - start)
+    return float(np.median(times) * 1e6)
+
+
+def measure(steps: int = 500, threads: int = 2) -> dict[str, Any]:
+    """All figures of ``tbench bench`` (keys as in its --json output)."""
+    torch.set_num_threads(threads)
+    out: dict[str, Any] = {
+        "gsac2_steps_per_s": _sac_steps_per_s("g-sac", steps),
+        "gsac2_naive_steps_per_s": _sac_steps_per_s("g-sac", steps, naive=True),
+        "msac_steps_per_s": _sac_steps_per_s("m-sac", steps),
+        "sb3_sac_steps_per_s": _sb3_sac_steps_per_s(steps),
+    }
+    torch.set_num_threads(1)
+    out["inference_p50_us"] = _inference_p50_us()
+    torch.set_num_threads(threads)
+    out["gsac2_vs_naive"] = out["gsac2_steps_per_s"] / out["gsac2_naive_steps_per_s"]
+    out["msac_vs_sb3_sac"] = out["msac_steps_per_s"] / out["sb3_sac_steps_per_s"]
+    out["steps"], out["threads"] = steps, threads
+    return out

@@ -1,0 +1,97 @@
+"""``tbench train``: the reference baselines (G-SAC-1/2/3, M-SAC, PPO, TD3) into a run directory."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from tensegrity_bench.cli.errors import UserError, check_writable_dir
+
+ALGOS = ("g-sac", "m-sac", "ppo", "td3")
+TASKS = ("tracking", "turn-ccw", "turn-cw")
+
+
+def train(
+    algo: Annotated[str, typer.Option(help=f"One of {', '.join(ALGOS)}.")] = "g-sac",
+    layers: Annotated[int, typer.Option(help="G-SAC message-passing layers: 1, 2 or 3.")] = 2,
+    task: Annotated[str, typer.Option(help=f"One of {', '.join(TASKS)}.")] = "tracking",
+    bars: Annotated[int, typer.Option(help="Morphology to train on (3-12).")] = 3,
+    steps: Annotated[int, typer.Option(help="Env steps in total.")] = 100_000,
+    seed: Annotated[int, typer.Option(help="Seed of torch, numpy and every episode.")] = 0,
+    out: Annotated[
+        Path | None, typer.Option(help="Run directory (default runs/<algo>-<task>-<bars>bar-s<seed>).")
+    ] = None,
+    resume: Annotated[Path | None, typer.Option(help="Continue the run in this directory from its checkpoint.")] = None,
+    threads: Annotated[int, typer.Option(help="Torch threads.")] = 2,
+    checkpoint_minutes: Annotated[float, typer.Option(help="Minutes between checkpoints.")] = 5.0,
+) -> None:
+    """Train a reference baseline: curve.csv, checkpoints every few minutes, policy.pt at the end."""
+    from tensegrity_bench.baselines import rundir
+    from tensegrity_bench.baselines.sac import SACConfig
+    from tensegrity_bench.baselines.sac import train as train_sac
+    from tensegrity_bench.baselines.sb3_algos import SB3Config, train_sb3
+
+    if resume is not None:
+        try:
+            raw = rundir.read_config(resume)
+        except rundir.RunDirError as err:
+            raise UserError(str(err)) from None
+        if not (resume / "checkpoint" / "state.pt").is_file():
+            raise UserError(f"--resume {resume}: no checkpoint yet; start it again with --out")
+        cls = SACConfig if raw["algo"] in ("g-sac", "m-sac") else SB3Config
+        known = set(cls.__dataclass_fields__)
+        config = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items() if k in known})
+        run = resume
+    else:
+        if algo not in ALGOS:
+            raise UserError(f"--algo must be one of {', '.join(ALGOS)}, got {algo!r}")
+        if task not in TASKS:
+            raise UserError(f"--task must be one of {', '.join(TASKS)}, got {task!r}")
+        if layers not in (1, 2, 3):
+            raise UserError(f"--layers must be 1, 2 or 3, got {layers}")
+        if not 3 <= bars <= 12:
+            raise UserError(f"--bars must be a whole number from 3 to 12, got {bars}")
+        if steps < 1:
+            raise UserError(f"--steps must be >= 1, got {steps}")
+        if threads < 1:
+            raise UserError(f"--threads must be >= 1, got {threads}")
+        tag = f"g-sac-{layers}" if algo == "g-sac" else algo
+        run = out or Path("runs") / f"{tag}-{task}-{bars}bar-s{seed}"
+        check_writable_dir(run, "--out")
+        common = {
+            "algo": algo,
+            "task": task,
+            "bars": bars,
+            "steps": steps,
+            "seed": seed,
+            "threads": threads,
+            "checkpoint_minutes": checkpoint_minutes,
+        }
+        config = SACConfig(layers=layers, **common) if algo in ("g-sac", "m-sac") else SB3Config(**common)
+        try:
+            rundir.write_config(run, config)
+        except rundir.RunDirError as err:
+            raise UserError(str(err)) from None
+
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+    )
+    with Progress(*columns) as bar:
+        job = bar.add_task(f"{run.name}", total=config.steps)
+
+        def progress(step: int, sps: float, recent: float | None) -> None:
+            bar.update(job, completed=step, description=f"{run.name} {sps:6.1f} steps/s  return {recent:8.2f}")
+
+        if isinstance(config, SACConfig):
+            policy = train_sac(config, run, resume=resume is not None, on_progress=progress)
+        else:
+            policy = train_sb3(config, run, resume=resume is not None, on_progress=progress)
+        bar.update(job, completed=config.steps)
+    typer.echo(f"wrote {policy}")

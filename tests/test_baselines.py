@@ -1,0 +1,221 @@
+"""SAC core: networks, log-probabilities, losses and temperature, replay, resume, export -> eval, CLI errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from tensegrity_bench.baselines import rundir
+from tensegrity_bench.baselines.graph_batch import GraphFeaturizer
+from tensegrity_bench.baselines.networks import GraphActor, GraphPlan, TwinCritic
+from tensegrity_bench.baselines.replay import ReplayBuffer
+from tensegrity_bench.baselines.sac import SACAgent, SACConfig, export, train
+from tensegrity_bench.policy import Policy
+
+from .test_cli import run_cli
+
+
+def _graph(bars: int):
+    env = gym.make("tbench/Tracking-v0", bars=bars).unwrapped
+    return env, torch.as_tensor(env.edge_index), torch.as_tensor(env.edge_type), torch.as_tensor(env.active_edges)
+
+
+@pytest.mark.parametrize("layers", [1, 2, 3])
+@pytest.mark.parametrize("batch", [1, 128])
+def test_fast_graph_actor_equals_the_straightforward_one(layers: int, batch: int) -> None:
+    _, index, types, active = _graph(3)
+    torch.manual_seed(layers)
+    actor = GraphActor(layers)
+    nodes, edges = GraphFeaturizer(index, types)(torch.randn(batch, 38))
+    mu_fast, ls_fast = actor.planned(nodes, edges, GraphPlan(index, active))
+    actor.fast = False
+    mu_naive, ls_naive = actor(nodes, edges, index, active)
+    assert torch.allclose(mu_fast, mu_naive, atol=1e-5) and torch.allclose(ls_fast, ls_naive, atol=1e-5)
+
+
+def test_graph_actor_is_size_agnostic_and_featurizer_matches_env() -> None:
+    actor = GraphActor(2)
+    for bars in (3, 4, 5):
+        env, index, types, active = _graph(bars)
+        flat, _ = env.reset(seed=0)
+        graph_env = gym.make("tbench/Tracking-v0", bars=bars, obs_mode="graph").unwrapped
+        graph_obs, _ = graph_env.reset(seed=0)
+        nodes, edges = GraphFeaturizer(index, types)(torch.as_tensor(flat)[None])
+        assert torch.allclose(nodes[0], torch.as_tensor(graph_obs["nodes"]), atol=1e-6)
+        assert torch.allclose(edges[0], torch.as_tensor(graph_obs["edges"]), atol=1e-6)
+        mu, _ = actor(nodes, edges, index, active)
+        assert mu.shape == (1, 2 * bars)
+
+
+def test_squashed_gaussian_log_prob_matches_torch_distributions() -> None:
+    env = gym.make("tbench/Tracking-v0", bars=3)
+    agent = SACAgent(SACConfig(algo="m-sac"), env)
+    obs = torch.randn(64, 38)
+    torch.manual_seed(0)
+    action, logp = agent.sample(obs)
+    torch.manual_seed(0)
+    mu, log_std = agent.actor(obs)
+    u = mu + log_std.exp() * torch.randn_like(mu)
+    dist = torch.distributions.TransformedDistribution(
+        torch.distributions.Normal(mu, log_std.exp()), [torch.distributions.TanhTransform(cache_size=1)]
+    )
+    reference = dist.log_prob(torch.tanh(u)).sum(-1)
+    assert torch.allclose(action, torch.tanh(u), atol=1e-6)
+    assert torch.allclose(logp, reference, atol=1e-3)
+
+
+def test_sac_learns_a_one_step_bandit_and_tunes_alpha() -> None:
+    """Reward -|a - 0.5|^2, one-step episodes: Q fits the reward, the mean moves to 0.5, alpha falls."""
+    env = gym.make("tbench/Tracking-v0", bars=3)
+    torch.manual_seed(0)
+    agent = SACAgent(SACConfig(algo="m-sac", gamma=0.0, lr=3e-3), env)
+    rng = np.random.default_rng(0)
+    buffer = ReplayBuffer(4096, 38, 6)
+    obs = np.zeros(38, dtype=np.float32)
+    for _ in range(4096):
+        a = rng.uniform(-1, 1, 6).astype(np.float32)
+        buffer.add(obs, a, -float(np.sum((a - 0.5) ** 2)), obs, True)
+    alpha0 = agent.log_alpha.exp().item()
+    with torch.no_grad():
+        entropy0 = -agent.sample(torch.zeros(256, 38))[1].mean().item()
+    for _ in range(1500):
+        agent.update(buffer.sample(128, rng))
+    batch = buffer.sample(256, rng)
+    with torch.no_grad():
+        q = agent.critic(batch[0], batch[1])
+    assert float((q - batch[2]).abs().mean()) < 0.1  # gamma 0: Q is the expected reward
+    mean_action = agent.act(obs, deterministic=True)
+    assert np.allclose(mean_action, 0.5, atol=0.15)
+    # Entropy starts above the target -|A| = -6: alpha must fall and the entropy with it, toward the target.
+    with torch.no_grad():
+        entropy = -agent.sample(batch[0])[1].mean().item()
+    assert entropy0 > agent.target_entropy
+    assert agent.log_alpha.exp().item() < 0.5 * alpha0
+    assert agent.target_entropy < entropy < entropy0 - 2
+
+
+def test_twin_critic_heads_are_independent() -> None:
+    critic = TwinCritic(5, 2)
+    q = critic(torch.randn(7, 5), torch.randn(7, 2))
+    assert q.shape == (2, 7) and not torch.allclose(q[0], q[1])
+
+
+def test_replay_buffer_ring_sampling_and_round_trip(tmp_path: Path) -> None:
+    buf = ReplayBuffer(5, 3, 2)
+    for k in range(7):
+        buf.add(np.full(3, k), np.full(2, k), float(k), np.full(3, k + 1), k == 6)
+    assert buf.size == 5 and buf.pos == 2
+    assert sorted(buf.rewards.tolist()) == [2, 3, 4, 5, 6]
+    obs, _, rew, nxt, term = buf.sample(64, np.random.default_rng(0))
+    assert obs.shape == (64, 3) and set(rew.tolist()) <= {2.0, 3.0, 4.0, 5.0, 6.0}
+    assert torch.equal(nxt[:, 0], obs[:, 0] + 1) and torch.equal(term, (rew == 6).float())
+    buf.save(tmp_path / "r.npz")
+    again = ReplayBuffer(5, 3, 2)
+    again.load(tmp_path / "r.npz")
+    assert np.array_equal(again.obs, buf.obs) and again.pos == buf.pos and again.size == buf.size
+
+
+def test_resume_after_a_kill_continues_the_same_run(tmp_path: Path) -> None:
+    cfg = SACConfig(algo="m-sac", steps=1500, eval_every=10**6, checkpoint_minutes=0.0, threads=1)
+    straight, killed = tmp_path / "a", tmp_path / "b"
+    rundir.write_config(straight, cfg)
+    train(cfg, straight)
+    rundir.write_config(killed, cfg)
+
+    class Kill(Exception):
+        pass
+
+    def die(step: int, sps: float, ret: float | None) -> None:
+        if step == 1000:  # after the checkpoint at step 500, before the one at 1000
+            raise Kill
+
+    with pytest.raises(Kill):
+        train(cfg, killed, on_progress=die)
+    train(cfg, killed, resume=True)
+    a, b = np.load(straight / "checkpoint" / "replay.npz"), np.load(killed / "checkpoint" / "replay.npz")
+    assert all(np.array_equal(a[k], b[k]) for k in a.files)
+
+    def returns(run: Path) -> list[tuple[str, str]]:
+        with (run / "curve.csv").open() as fh:
+            return [(r["step"], r["episodic_return"]) for r in csv.DictReader(fh)]
+
+    assert returns(straight) == returns(killed) and len(returns(killed)) == 4
+
+
+def test_exported_graph_policy_runs_through_eval_on_other_bar_counts(tmp_path: Path, monkeypatch) -> None:
+    env = gym.make("tbench/Tracking-v0", bars=3)
+    agent = SACAgent(SACConfig(algo="g-sac"), env)
+    path = export(agent, tmp_path / "g.pt", "test")
+    policy = Policy(path)
+    assert policy.meta.obs_mode == "graph" and policy.meta.algo == "g-sac-2"
+    graph_env = gym.make("tbench/Tracking-v0", bars=3, obs_mode="graph")
+    policy.bind(graph_env)
+    obs, _ = graph_env.reset(seed=0)
+    deterministic = agent.act(env.reset(seed=0)[0], deterministic=True)
+    assert np.allclose(policy.act({k: v[None] for k, v in obs.items()})[0], deterministic, atol=1e-5)
+    out = tmp_path / "cross.json"
+    assert run_cli(["eval", str(path), "--suite", "cross-morphology", "--quick", "--out", str(out)], monkeypatch) == 0
+    assert [c["bars"] for c in json.loads(out.read_text())["cells"]] == [3, 4, 5]
+
+
+def test_export_helpers_for_sb3_and_plain_modules(tmp_path: Path) -> None:
+    from stable_baselines3 import TD3
+
+    from tensegrity_bench.policy import PolicyMeta, export_sb3, save_policy
+
+    env = gym.make("tbench/TurnCCW-v0", bars=3)
+    model = TD3("MlpPolicy", env, learning_starts=10, seed=0, verbose=0)
+    path = export_sb3(model, tmp_path / "td3.pt", "turn-ccw", 3, "td3-test")
+    policy = Policy(path)
+    policy.bind(env)
+    obs, _ = env.reset(seed=0)
+    expected, _ = model.predict(obs, deterministic=True)
+    assert np.allclose(policy.act(obs[None])[0], expected, atol=1e-5)
+    module = torch.nn.Sequential(torch.nn.Linear(38, 6), torch.nn.Tanh())
+    plain = Policy(save_policy(module, tmp_path / "plain.pt", PolicyMeta("flat", "tracking", 3, "custom", "plain")))
+    assert plain.meta.algo == "custom"
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--algo", "dqn"], "--algo must be one of"),
+        (["--task", "swim"], "--task must be one of"),
+        (["--layers", "4"], "--layers must be 1, 2 or 3"),
+        (["--steps", "0"], "--steps must be >= 1"),
+        (["--resume", "/nonexistent/run"], "no such directory"),
+    ],
+)
+def test_train_bad_input(args: list[str], needle: str, monkeypatch, capsys, tmp_path: Path) -> None:
+    assert run_cli(["train", "--out", str(tmp_path / "r"), *args], monkeypatch) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and needle in err and err.count("\n") == 1
+    assert not (tmp_path / "r").exists()
+
+
+def test_resume_on_a_foreign_directory(monkeypatch, capsys, tmp_path: Path) -> None:
+    (tmp_path / "notes.txt").write_text("mine")
+    assert run_cli(["train", "--resume", str(tmp_path)], monkeypatch) == 2
+    assert "not a tbench run directory" in capsys.readouterr().err
+    assert (tmp_path / "notes.txt").read_text() == "mine" and len(list(tmp_path.iterdir())) == 1
+
+
+def test_train_cli_writes_the_run_layout(monkeypatch, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    assert (
+        run_cli(["train", "--algo", "g-sac", "--steps", "300", "--out", str(run), "--threads", "1"], monkeypatch) == 0
+    )
+    assert {p.name for p in run.iterdir()} >= {"config.json", "curve.csv", "policy.pt", "checkpoint"}
+    config = json.loads((run / "config.json").read_text())
+    assert config["algo"] == "g-sac" and config["layers"] == 2 and config["lr"] == 3e-4 and config["batch_size"] == 128
+    with (run / "curve.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows[-1]["eval_return"] != "" and math.isfinite(float(rows[-1]["eval_return"]))
+    assert run_cli(["train", "--out", str(run), "--steps", "10"], monkeypatch) == 2  # an existing run is kept
