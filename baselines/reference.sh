@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# The exact commands behind the reference runs, in the order they are run. Re-running this script
+# skips finished runs (runs/NAME/policy.pt exists), resumes killed ones from their checkpoint and
+# starts the rest; each finished run's config, curve and policy are copied to baselines/runs/NAME/.
+# Budget: 100k env steps per run (see results/README.md for why), seed 0 first.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+TBENCH=${TBENCH:-.venv/bin/tbench}
+STEPS=${STEPS:-100000}
+
+run() {  # run NAME ARGS...
+  local name=$1; shift
+  local dir=runs/$name
+  if [ -f "$dir/policy.pt" ]; then
+    echo "done:    $name"
+  elif [ -f "$dir/checkpoint/state.pt" ]; then
+    echo "resume:  $name"; "$TBENCH" train --resume "$dir"
+  else
+    rm -rf "$dir"; echo "start:   $name"; "$TBENCH" train "$@" --steps "$STEPS" --out "$dir"
+  fi
+  mkdir -p "baselines/runs/$name"
+  cp "$dir/config.json" "$dir/curve.csv" "$dir/policy.pt" "baselines/runs/$name/"
+}
+
+for seed in 0 1 2; do
+  for task in tracking turn-ccw turn-cw; do
+    run "m-sac-$task-3bar-s$seed" --algo m-sac --task "$task" --seed "$seed"
+    run "g-sac-2-$task-3bar-s$seed" --algo g-sac --layers 2 --task "$task" --seed "$seed"
+  done
+done
+for seed in 0 1 2; do
+  for task in tracking turn-ccw turn-cw; do
+    run "td3-$task-3bar-s$seed" --algo td3 --task "$task" --seed "$seed"
+    run "ppo-$task-3bar-s$seed" --algo ppo --task "$task" --seed "$seed"
+  done
+done
+for layers in 1 3; do
+  run "g-sac-$layers-tracking-3bar-s0" --algo g-sac --layers "$layers" --task tracking --seed 0
+done
