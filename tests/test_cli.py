@@ -106,3 +106,13 @@ def test_bench_env_prints_ratio_json(monkeypatch: pytest.MonkeyPatch, capsys) ->
     assert all(r["raw_steps_per_s"] > 0 and r["env_steps_per_s"] > 0 for r in rows)
     assert run_cli(["bench-env", "--env", "tbench/Nope-v0"], monkeypatch) == 2
     assert capsys.readouterr().err.startswith("error: --env must be one of")
+
+
+def test_bench_eval_prints_a_ratio(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    import json
+
+    args = ["bench-eval", "--episodes", "2", "--steps", "5", "--workers", "0", "--json"]
+    assert run_cli(args, monkeypatch) == 0
+    row = json.loads(capsys.readouterr().out)
+    assert row["control_steps"] == 7 * 2 * 5 and 0 < row["ratio"] < 5
+    assert run_cli(["bench-eval", "--suite", "trajectory"], monkeypatch) == 2

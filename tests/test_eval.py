@@ -100,7 +100,7 @@ def test_in_process_and_worker_runs_agree(tmp_path: Path) -> None:
     policy = Policy(write(tmp_path / "flat.pt", FlatPolicy()))
     suite = quick(get_suite("nominal"))
     one = evaluate(suite, {t: policy for t in suite.tasks()}, seed=1, workers=0)
-    two = evaluate(suite, {t: policy for t in suite.tasks()}, seed=1, workers=2)
+    two = evaluate(suite, {t: policy for t in suite.tasks()}, seed=1, workers=1)
     for a, b in zip(one["cells"], two["cells"], strict=True):
         assert a["per_episode"] == b["per_episode"]
 

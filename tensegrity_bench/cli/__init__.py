@@ -7,7 +7,7 @@ import sys
 import typer
 
 from tensegrity_bench import __version__
-from tensegrity_bench.cli.bench import bench, bench_env
+from tensegrity_bench.cli.bench import bench, bench_env, bench_eval
 from tensegrity_bench.cli.errors import UserError
 from tensegrity_bench.cli.evaluate import eval_cmd, info
 from tensegrity_bench.cli.generate import generate
@@ -24,6 +24,7 @@ app = typer.Typer(
 app.command(name="generate")(generate)
 app.command(name="bench")(bench)
 app.command(name="bench-env")(bench_env)
+app.command(name="bench-eval")(bench_eval)
 app.command(name="view")(view)
 app.command(name="rollout")(rollout)
 app.command(name="eval")(eval_cmd)

@@ -70,3 +70,32 @@ def bench(
     table.add_row("  ratio M-SAC / SB3 SAC", f"{result['msac_vs_sb3_sac']:.2f}x", ">= 3x")
     table.add_row("G-SAC-2 inference p50 (1 obs)", f"{result['inference_p50_us']:.0f} us", "<= 100 us")
     Console().print(table)
+
+
+def bench_eval(
+    suite: Annotated[
+        str, typer.Option(help="Suite whose cells are timed (3-bar suites need no other policy).")
+    ] = "nominal",
+    episodes: Annotated[int, typer.Option(help="Episodes per cell.")] = 32,
+    steps: Annotated[int, typer.Option(help="Control steps per episode.")] = 250,
+    workers: Annotated[int, typer.Option(help="Worker processes beside this one.")] = 1,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
+) -> None:
+    """Evaluation throughput against the raw MuJoCo bound for the same episodes, as a ratio."""
+    from tensegrity_bench.bench.eval_throughput import measure as measure_eval
+
+    if episodes < 1 or steps < 1 or workers < 0:
+        raise UserError(f"--episodes and --steps must be >= 1 and --workers >= 0, got {episodes}, {steps}, {workers}")
+    if suite not in ("nominal", "robustness"):
+        raise UserError(f"--suite must be nominal or robustness (one flat 3-bar policy), got {suite!r}")
+    r = measure_eval(suite, episodes, steps, workers)
+    if as_json:
+        typer.echo(json.dumps({**r.__dict__, "ratio": r.ratio}))
+        return
+    table = Table(title=f"eval throughput, {r.suite}: {r.control_steps} control steps, {r.workers} + 1 processes")
+    table.add_column("eval steps/s", justify="right")
+    table.add_column("raw mj_step bound", justify="right")
+    table.add_column("ratio", justify="right")
+    table.add_column("goal", justify="right")
+    table.add_row(f"{r.eval_steps_per_s:,.0f}", f"{r.raw_bound_steps_per_s:,.0f}", f"{r.ratio:.2f}", ">= 0.8")
+    Console().print(table)

@@ -53,7 +53,7 @@ def eval_cmd(
     ] = False,
     seed: Annotated[int, typer.Option(help="Base seed of every episode.")] = 0,
     workers: Annotated[
-        int | None, typer.Option(help="Worker processes (default: the cores, at most 2; 0 = in-process).")
+        int | None, typer.Option(help="Worker processes beside this one (default: cores - 1; 0 = this process only).")
     ] = None,
 ) -> None:
     """Score policy files on a fixed suite; writes a results JSON and prints a summary table."""

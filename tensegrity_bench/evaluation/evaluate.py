@@ -48,7 +48,7 @@ def evaluate(
     if len(obs_modes) != 1:
         raise PolicyError("all policies of one evaluation must share an obs_mode (flat or graph)")
     obs_mode = obs_modes.pop()
-    workers = min(os.cpu_count() or 1, 2) if workers is None else workers
+    workers = max((os.cpu_count() or 1) - 1, 0) if workers is None else workers
 
     cells = []
     with Runner(workers) as runner:

@@ -132,14 +132,15 @@ def _stack(observations: list[Any]) -> Any:
 
 
 class _Local:
-    """The in-process stand-in for a worker."""
+    """A share of the episodes stepped in this process; also what a worker process runs."""
 
     def __init__(self) -> None:
         self.episodes: list[Episode] = []
+        self._result: Any = None
 
-    def start(self, cell: Cell, seeds: list[int], obs_mode: str) -> list[tuple[Any, str]]:
+    def start(self, cell: Cell, seeds: list[int], obs_mode: str) -> list[tuple[Any, str, bool]]:
         self.episodes = [Episode(cell, s, obs_mode) for s in seeds]
-        return [(ep.reset(), ep.primitive) for ep in self.episodes]
+        return [(ep.reset(), ep.primitive, False) for ep in self.episodes]
 
     def step(self, actions: list[np.ndarray | None]) -> list[tuple[Any, str, bool]]:
         for ep, action in zip(self.episodes, actions, strict=True):
@@ -154,6 +155,12 @@ class _Local:
         self.episodes = []
         return out
 
+    def submit(self, cmd: str, *args: Any) -> None:
+        self._result = getattr(self, cmd)(*args)
+
+    def collect(self) -> Any:
+        return self._result
+
 
 def _serve(conn: Any) -> None:
     """Worker process loop: a _Local driven over a pipe."""
@@ -167,15 +174,17 @@ def _serve(conn: Any) -> None:
 
 
 class _Remote:
+    """A share of the episodes stepped in a worker process."""
+
     def __init__(self, ctx: Any) -> None:
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_serve, args=(child,), daemon=True)
         self.proc.start()
 
-    def call(self, cmd: str, *args: Any) -> None:
+    def submit(self, cmd: str, *args: Any) -> None:
         self.conn.send((cmd, args))
 
-    def result(self) -> Any:
+    def collect(self) -> Any:
         return self.conn.recv()
 
     def close(self) -> None:
@@ -185,22 +194,32 @@ class _Remote:
 
 
 class Runner:
-    """Runs cells with a fixed pool of worker processes (or in-process for ``workers=0``)."""
+    """Runs cells on this process plus ``workers`` worker processes (0: in this process only).
+
+    The main process steps a share of the episodes itself while the workers step theirs, then
+    makes the batched policy calls: with two cores, one worker keeps both busy.
+    """
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
         ctx = mp.get_context("spawn")
-        self._remotes = [_Remote(ctx) for _ in range(workers)]
+        self._parts: list[Any] = [*(_Remote(ctx) for _ in range(workers)), _Local()]
 
     def close(self) -> None:
-        for remote in self._remotes:
-            remote.close()
+        for part in self._parts:
+            if isinstance(part, _Remote):
+                part.close()
 
     def __enter__(self) -> Runner:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    def _all(self, cmd: str, per_part: list[tuple[Any, ...]]) -> list[Any]:
+        for part, args in zip(self._parts, per_part, strict=True):  # remotes first: they run meanwhile
+            part.submit(cmd, *args)
+        return [part.collect() for part in self._parts]
 
     def run(
         self,
@@ -211,38 +230,20 @@ class Runner:
         on_step: Callable[[int], None] | None = None,
     ) -> list[dict[str, Any]]:
         """Run one episode per seed; ``act(primitive, batch_obs)`` returns the batch's actions."""
-        shares = [seeds[k :: max(1, self.workers)] for k in range(max(1, self.workers))]
-        locals_: list[Any] = [_Local()] if self.workers == 0 else self._remotes
-        states: list[list[tuple[Any, str, bool]]] = []
-        for worker, share in zip(locals_, shares, strict=False):
-            if isinstance(worker, _Local):
-                states.append([(o, p, False) for o, p in worker.start(cell, share, obs_mode)])
-            else:
-                worker.call("start", cell, share, obs_mode)
-        if self.workers:
-            states = [[(o, p, False) for o, p in w.result()] for w in self._remotes]
+        n = len(self._parts)
+        states = self._all("start", [(cell, seeds[k::n], obs_mode) for k in range(n)])
         for _ in range(cell.steps):
-            flat = [(w, i, s) for w, ws in enumerate(states) for i, s in enumerate(ws) if not s[2]]
-            if not flat:
+            live = [(w, i, s) for w, ws in enumerate(states) for i, s in enumerate(ws) if not s[2]]
+            if not live:
                 break
             actions: list[list[np.ndarray | None]] = [[None] * len(ws) for ws in states]
-            for primitive in sorted({s[1] for _, _, s in flat}):
-                group = [(w, i, s) for w, i, s in flat if s[1] == primitive]
+            for primitive in sorted({s[1] for _, _, s in live}):
+                group = [(w, i, s) for w, i, s in live if s[1] == primitive]
                 batch = act(primitive, _stack([s[0] for _, _, s in group]))
                 for (w, i, _), a in zip(group, batch, strict=True):
                     actions[w][i] = a
-            if self.workers == 0:
-                states = [locals_[0].step(actions[0])]
-            else:
-                for w, remote in enumerate(self._remotes):
-                    remote.call("step", actions[w])
-                states = [remote.result() for remote in self._remotes]
+            states = self._all("step", [(a,) for a in actions])
             if on_step is not None:
-                on_step(len(flat))
-        if self.workers == 0:
-            return locals_[0].finish()
-        for remote in self._remotes:
-            remote.call("finish")
-        results = [remote.result() for remote in self._remotes]
-        by_seed = {r["seed"]: r for share in results for r in share}
+                on_step(len(live))
+        by_seed = {r["seed"]: r for share in self._all("finish", [()] * n) for r in share}
         return [by_seed[s] for s in seeds]
