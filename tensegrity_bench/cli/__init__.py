@@ -8,6 +8,7 @@ import typer
 
 from tensegrity_bench import __version__
 from tensegrity_bench.cli.bench import bench, bench_env, bench_eval
+from tensegrity_bench.cli.board import leaderboard_cmd, submit_cmd
 from tensegrity_bench.cli.errors import UserError
 from tensegrity_bench.cli.evaluate import eval_cmd, info
 from tensegrity_bench.cli.generate import generate
@@ -30,6 +31,8 @@ app.command(name="rollout")(rollout)
 app.command(name="eval")(eval_cmd)
 app.command(name="info")(info)
 app.command(name="train")(train)
+app.command(name="submit")(submit_cmd)
+app.command(name="leaderboard")(leaderboard_cmd)
 
 
 def _version(value: bool) -> None:

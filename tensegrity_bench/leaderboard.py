@@ -1,0 +1,253 @@
+"""Leaderboards: one CSV per suite, rows appended by ``tbench submit``, ranked by ``tbench leaderboard``.
+
+Schema (one row per cell x metric of a submission):
+    submission, algo, policy_sha256, train_steps, seed, task, bars, perturbation, level, metric,
+    mean, ci_low, ci_high, episodes, suite, suite_version, tbench_version, date
+
+A submission is validated against the current suite before anything is written: the results file
+must parse, name this suite at this version, hold every cell with the suite's episode count and
+only finite numbers, and not repeat a policy already on the board. The CSV is read and checked in
+full, then rewritten to a temporary file and renamed over the old one, under a file lock: two
+concurrent submits both land and a crash never leaves a torn file.
+
+Ranking: each cell's score metric (SCORE) is divided by the best absolute value any submission
+reached on that cell, so cells of different units weigh alike (1 = the best on the board); per
+``algo`` the interquartile mean (IQM) over seeds x cells ranks, with a 95 % stratified-bootstrap
+interval (seeds resampled within each cell), as rliable computes it.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import io
+import json
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from filelock import FileLock
+from scipy import stats
+
+from tensegrity_bench import __version__
+from tensegrity_bench.evaluation.suites import Suite, get_suite
+
+COLUMNS = (
+    "submission",
+    "algo",
+    "policy_sha256",
+    "train_steps",
+    "seed",
+    "task",
+    "bars",
+    "perturbation",
+    "level",
+    "metric",
+    "mean",
+    "ci_low",
+    "ci_high",
+    "episodes",
+    "suite",
+    "suite_version",
+    "tbench_version",
+    "date",
+)
+# The per-cell score a suite is ranked by, per task (higher is better after the sign).
+SCORE = {
+    "tracking": ("success", 1.0),
+    "turn-ccw": ("yaw_rate_deg_s", 1.0),
+    "turn-cw": ("yaw_rate_deg_s", 1.0),
+    "infinity": ("waypoints_reached", 1.0),
+    "spiral": ("waypoints_reached", 1.0),
+    "flower": ("waypoints_reached", 1.0),
+}
+BOOTSTRAP_RESAMPLES = 2000
+
+
+class LeaderboardError(ValueError):
+    """A submission or leaderboard file that cannot be used (one-line message); nothing was written."""
+
+
+def board_path(root: Path, suite: str) -> Path:
+    """``leaderboards/<suite>.csv`` with dashes as underscores (cross-morphology -> cross_morphology.csv)."""
+    return root / f"{suite.replace('-', '_')}.csv"
+
+
+def load_results(path: Path) -> dict[str, Any]:
+    """Parse a results JSON or raise LeaderboardError."""
+    if not path.is_file():
+        raise LeaderboardError(f"results file {path} does not exist")
+    try:
+        results = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise LeaderboardError(f"{path} is not a complete results JSON ({getattr(err, 'msg', err)})") from None
+    if not isinstance(results, dict) or not {"suite", "suite_version", "cells", "policy"} <= set(results):
+        raise LeaderboardError(f"{path} is not a tbench results file (needs suite, suite_version, policy, cells)")
+    return results
+
+
+def _submission_sha(results: dict[str, Any]) -> str:
+    shas = sorted({p["sha256"] for p in results.get("primitives", {}).values()} | {results["policy"]["sha256"]})
+    return shas[0] if len(shas) == 1 else "+".join(shas)
+
+
+def rows_for(
+    results: dict[str, Any], suite: Suite, name: str, train_steps: int | None, seed: int | None, source: str
+) -> list[dict[str, str]]:
+    """Validate ``results`` against ``suite`` and turn it into leaderboard rows."""
+    if results["suite"] != suite.name:
+        raise LeaderboardError(f"{source} is for suite {results['suite']!r}, not {suite.name!r}")
+    if results["suite_version"] != suite.version:
+        raise LeaderboardError(
+            f"{source} is suite version {results['suite_version']}, the board is version {suite.version}"
+        )
+    by_key = {c.get("key"): c for c in results["cells"]}
+    expected = {c.key: c for c in suite.cells}
+    missing = sorted(set(expected) - set(by_key))
+    if missing:
+        raise LeaderboardError(f"{source} lacks {len(missing)} cell(s) of the suite, e.g. {missing[0]!r}")
+    sha = _submission_sha(results)
+    algo = str(results["policy"].get("metadata", {}).get("algo", "unknown"))
+    date = dt.date.today().isoformat()
+    rows = []
+    for key, cell in expected.items():
+        got = by_key[key]
+        if got.get("episodes") != cell.episodes:
+            raise LeaderboardError(
+                f"{source}: cell {key!r} has {got.get('episodes')} episodes, the suite {cell.episodes}"
+            )
+        for metric, m in sorted(got.get("metrics", {}).items()):
+            values = [m.get(k) for k in ("mean", "ci_low", "ci_high")]
+            if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+                raise LeaderboardError(f"{source}: cell {key!r} metric {metric!r} is not finite")
+            rows.append(
+                {
+                    "submission": name,
+                    "algo": algo,
+                    "policy_sha256": sha,
+                    "train_steps": "" if train_steps is None else str(train_steps),
+                    "seed": "" if seed is None else str(seed),
+                    "task": cell.trajectory or cell.task,
+                    "bars": str(cell.bars),
+                    "perturbation": cell.perturbation,
+                    "level": ""
+                    if cell.level is None
+                    else json.dumps(cell.level if not isinstance(cell.level, tuple) else list(cell.level)),
+                    "metric": metric if cell.offset_deg is None else f"{metric}@{cell.offset_deg:+g}deg",
+                    "mean": repr(float(values[0])),
+                    "ci_low": repr(float(values[1])),
+                    "ci_high": repr(float(values[2])),
+                    "episodes": str(cell.episodes),
+                    "suite": suite.name,
+                    "suite_version": str(suite.version),
+                    "tbench_version": __version__,
+                    "date": date,
+                }
+            )
+    return rows
+
+
+def read_board(path: Path) -> list[dict[str, str]]:
+    """Every row of a leaderboard CSV, checked; a corrupt file raises LeaderboardError."""
+    if not path.exists():
+        return []
+    text = path.read_text()
+    reader = csv.DictReader(io.StringIO(text))
+    if tuple(reader.fieldnames or ()) != COLUMNS:
+        raise LeaderboardError(f"{path} does not have the leaderboard columns; fix or move it before submitting")
+    rows = []
+    for line, row in enumerate(reader, start=2):
+        if None in row or any(v is None for v in row.values()):
+            raise LeaderboardError(f"{path} line {line} is corrupt (wrong number of fields)")
+        try:
+            finite = all(math.isfinite(float(row[k])) for k in ("mean", "ci_low", "ci_high"))
+        except ValueError:
+            finite = False
+        if not finite:
+            raise LeaderboardError(f"{path} line {line} is corrupt (mean/ci not numbers)")
+        rows.append(row)
+    return rows
+
+
+def submit(results_path: Path, root: Path, name: str, train_steps: int | None = None, seed: int | None = None) -> Path:
+    """Validate and append a results file to its suite's leaderboard (atomic, under a lock)."""
+    results = load_results(results_path)
+    try:
+        suite = get_suite(results["suite"])
+    except ValueError as err:
+        raise LeaderboardError(str(err)) from None
+    new_rows = rows_for(results, suite, name, train_steps, seed, str(results_path))
+    root.mkdir(parents=True, exist_ok=True)
+    path = board_path(root, suite.name)
+    with FileLock(str(path) + ".lock", timeout=60):
+        rows = read_board(path)
+        if any(r["policy_sha256"] == new_rows[0]["policy_sha256"] for r in rows):
+            raise LeaderboardError(f"this policy ({new_rows[0]['policy_sha256'][:12]}...) is already on {path.name}")
+        if any(r["submission"] == name for r in rows):
+            raise LeaderboardError(f"a submission named {name!r} is already on {path.name}; choose another --name")
+        _write(path, rows + new_rows)
+    return path
+
+
+def _write(path: Path, rows: Sequence[dict[str, str]]) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def iqm_with_ci(scores: np.ndarray, seed: int = 0) -> tuple[float, float, float]:
+    """IQM of a [runs, cells] score matrix and its 95 % stratified-bootstrap interval.
+
+    Each bootstrap replicate resamples the runs independently within every cell (rliable's
+    stratified bootstrap), then takes the IQM over all entries.
+    """
+    scores = np.asarray(scores, dtype=float)
+    point = float(stats.trim_mean(scores.ravel(), 0.25))
+    runs, cells = scores.shape
+    if runs < 2:
+        return point, point, point
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, runs, size=(BOOTSTRAP_RESAMPLES, runs, cells))
+    resampled = np.take_along_axis(np.broadcast_to(scores, (BOOTSTRAP_RESAMPLES, runs, cells)), idx, axis=1)
+    reps = stats.trim_mean(resampled.reshape(BOOTSTRAP_RESAMPLES, -1), 0.25, axis=1)
+    low, high = np.percentile(reps, [2.5, 97.5])
+    return point, float(low), float(high)
+
+
+def ranking(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
+    """Per algo: IQM over seeds x cells of each cell's best-normalized score, best first."""
+    cells: dict[tuple[str, str], dict[str, dict[str, float]]] = {}
+    for r in rows:
+        metric, sign = SCORE.get(r["task"], ("return", 1.0))
+        if r["metric"].split("@")[0] != metric:
+            continue
+        cell = (r["task"], r["bars"], r["perturbation"], r["level"], r["metric"])
+        cells.setdefault((r["algo"], r["submission"]), {})["/".join(cell)] = sign * float(r["mean"])
+    best: dict[str, float] = {}
+    for scores in cells.values():
+        for k, v in scores.items():
+            best[k] = max(best.get(k, 0.0), abs(v))
+    cells = {run: {k: v / best[k] if best[k] > 0 else 0.0 for k, v in scores.items()} for run, scores in cells.items()}
+    by_algo: dict[str, list[dict[str, float]]] = {}
+    for (algo, _), scores in cells.items():
+        by_algo.setdefault(algo, []).append(scores)
+    out = []
+    for algo, runs in by_algo.items():
+        keys = sorted(set.intersection(*(set(r) for r in runs)))
+        matrix = np.array([[r[k] for k in keys] for r in runs])
+        iqm, low, high = iqm_with_ci(matrix)
+        out.append({"algo": algo, "runs": len(runs), "cells": len(keys), "iqm": iqm, "ci_low": low, "ci_high": high})
+    return sorted(out, key=lambda r: -r["iqm"])

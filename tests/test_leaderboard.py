@@ -1,0 +1,164 @@
+"""Leaderboards: validation, duplicates, concurrent submits, corrupt inputs refused untouched, IQM and CI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from tensegrity_bench.evaluation.suites import get_suite
+from tensegrity_bench.leaderboard import COLUMNS, board_path, iqm_with_ci, ranking, read_board
+
+from .test_cli import run_cli
+
+
+def fake_results(suite_name: str, sha: str, algo: str = "g-sac-2", score: float = 0.5) -> dict:
+    """A results file shaped exactly as `tbench eval` writes it (metrics made up)."""
+    suite = get_suite(suite_name)
+    cells = []
+    for cell in suite.cells:
+        metrics = {
+            name: {"mean": score, "ci_low": score - 0.1, "ci_high": score + 0.1}
+            for name in ("success", "yaw_rate_deg_s", "waypoints_reached", "return")
+        }
+        cells.append(
+            {
+                "key": cell.key,
+                "task": cell.trajectory or cell.task,
+                "bars": cell.bars,
+                "perturbation": cell.perturbation,
+                "level": cell.level,
+                "episodes": cell.episodes,
+                "metrics": metrics,
+            }
+        )
+    meta = {"format": 1, "obs_mode": "graph", "task": "tracking", "bars": 3, "algo": algo, "name": sha}
+    return {
+        "format": 1,
+        "suite": suite.name,
+        "suite_version": suite.version,
+        "quick": False,
+        "policy": {"path": f"{sha}.pt", "sha256": sha, "metadata": meta},
+        "cells": cells,
+    }
+
+
+def write(tmp: Path, name: str, results: dict) -> Path:
+    path = tmp / name
+    path.write_text(json.dumps(results))
+    return path
+
+
+def submit(args: list[str], monkeypatch, capsys) -> tuple[int, str]:
+    code = run_cli(["submit", *args], monkeypatch)
+    return code, capsys.readouterr().err
+
+
+def test_submit_appends_rows_with_the_schema(tmp_path: Path, monkeypatch, capsys) -> None:
+    root = tmp_path / "boards"
+    res = write(tmp_path, "a.json", fake_results("nominal", "aaa"))
+    code, err = submit(
+        [str(res), "--name", "gsac-s0", "--train-steps", "100000", "--seed", "0", "--root", str(root)],
+        monkeypatch,
+        capsys,
+    )
+    assert code == 0, err
+    rows = read_board(board_path(root, "nominal"))
+    assert len(rows) == len(get_suite("nominal").cells) * 4
+    assert tuple(rows[0]) == COLUMNS
+    assert {r["submission"] for r in rows} == {"gsac-s0"} and rows[0]["train_steps"] == "100000"
+    assert any(r["metric"].startswith("success@-30deg") for r in rows)
+    assert board_path(root, "cross-morphology").name == "cross_morphology.csv"
+
+
+def test_duplicates_and_invalid_results_leave_the_board_unchanged(tmp_path: Path, monkeypatch, capsys) -> None:
+    root = tmp_path / "boards"
+    good = write(tmp_path, "a.json", fake_results("nominal", "aaa"))
+    assert submit([str(good), "--name", "one", "--root", str(root)], monkeypatch, capsys)[0] == 0
+    board = board_path(root, "nominal")
+    before = board.read_bytes()
+
+    def refused(path: Path, name: str, needle: str) -> None:
+        code, err = submit([str(path), "--name", name, "--root", str(root)], monkeypatch, capsys)
+        assert code == 2 and needle in err and err.count("\n") == 1, err
+        assert board.read_bytes() == before
+
+    refused(good, "two", "already on nominal.csv")  # same policy again
+    refused(write(tmp_path, "b.json", fake_results("nominal", "bbb")), "one", "submission named 'one'")
+    truncated = tmp_path / "t.json"
+    truncated.write_text(good.read_text()[:-40])
+    refused(truncated, "t", "not a complete results JSON")
+    short = fake_results("nominal", "ccc")
+    short["cells"] = short["cells"][:-1]
+    refused(write(tmp_path, "c.json", short), "c", "lacks 1 cell")
+    quick = fake_results("nominal", "ddd")
+    quick["cells"][0]["episodes"] = 2
+    refused(write(tmp_path, "d.json", quick), "d", "has 2 episodes, the suite 20")
+    old = fake_results("nominal", "eee")
+    old["suite_version"] = 0
+    refused(write(tmp_path, "e.json", old), "e", "suite version 0")
+    nan = fake_results("nominal", "fff")
+    nan["cells"][1]["metrics"]["success"]["mean"] = None
+    refused(write(tmp_path, "f.json", nan), "f", "is not finite")
+    refused(tmp_path / "missing.json", "g", "does not exist")
+
+
+def test_a_corrupt_board_is_refused_not_rewritten(tmp_path: Path, monkeypatch, capsys) -> None:
+    root = tmp_path / "boards"
+    assert (
+        submit(
+            [str(write(tmp_path, "a.json", fake_results("nominal", "aaa"))), "--name", "one", "--root", str(root)],
+            monkeypatch,
+            capsys,
+        )[0]
+        == 0
+    )
+    board = board_path(root, "nominal")
+    board.write_text(board.read_text() + "broken,row\n")
+    corrupt = board.read_bytes()
+    code, err = submit(
+        [str(write(tmp_path, "b.json", fake_results("nominal", "bbb"))), "--name", "two", "--root", str(root)],
+        monkeypatch,
+        capsys,
+    )
+    assert code == 2 and "is corrupt" in err
+    assert board.read_bytes() == corrupt
+
+
+def test_two_concurrent_submits_both_land(tmp_path: Path) -> None:
+    root = tmp_path / "boards"
+    paths = [write(tmp_path, f"{k}.json", fake_results("robustness", f"sha{k}")) for k in range(2)]
+    cmd = [sys.executable, "-c", "from tensegrity_bench.cli import main; main()", "submit"]
+    procs = [subprocess.Popen([*cmd, str(p), "--name", f"run{k}", "--root", str(root)]) for k, p in enumerate(paths)]
+    assert [p.wait(timeout=120) for p in procs] == [0, 0]
+    rows = read_board(board_path(root, "robustness"))
+    assert {r["submission"] for r in rows} == {"run0", "run1"}
+    assert len(rows) == 2 * 4 * len(get_suite("robustness").cells)
+
+
+def test_iqm_and_stratified_bootstrap_on_a_known_case() -> None:
+    scores = np.arange(40, dtype=float).reshape(8, 5)  # 8 runs x 5 cells
+    point, low, high = iqm_with_ci(scores)
+    assert point == pytest.approx(stats.trim_mean(np.arange(40), 0.25)) == pytest.approx(19.5)
+    assert low < point < high and high - low < 20
+    same = np.full((4, 3), 2.0)
+    assert iqm_with_ci(same) == (2.0, 2.0, 2.0)
+    one_run = iqm_with_ci(scores[:1])  # a single run: no interval to resample
+    assert one_run[0] == one_run[1] == one_run[2] == pytest.approx(stats.trim_mean(np.arange(5.0), 0.25))
+
+
+def test_ranking_normalises_per_cell_and_orders_algos(tmp_path: Path, monkeypatch, capsys) -> None:
+    root = tmp_path / "boards"
+    for k, (algo, score) in enumerate([("g-sac-2", 0.9), ("g-sac-2", 0.8), ("m-sac", 0.3), ("m-sac", 0.4)]):
+        res = write(tmp_path, f"{k}.json", fake_results("nominal", f"s{k}", algo, score))
+        assert submit([str(res), "--name", f"r{k}", "--root", str(root)], monkeypatch, capsys)[0] == 0
+    ranked = ranking(read_board(board_path(root, "nominal")))
+    assert [r["algo"] for r in ranked] == ["g-sac-2", "m-sac"]
+    assert ranked[0]["runs"] == 2 and ranked[0]["iqm"] == pytest.approx((0.9 + 0.8) / 2 / 0.9)
+    assert run_cli(["leaderboard", "nominal", "--root", str(root)], monkeypatch) == 0
+    assert "g-sac-2" in capsys.readouterr().out
