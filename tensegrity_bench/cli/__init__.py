@@ -12,6 +12,7 @@ from tensegrity_bench.cli.board import leaderboard_cmd, submit_cmd
 from tensegrity_bench.cli.errors import UserError
 from tensegrity_bench.cli.evaluate import eval_cmd, info
 from tensegrity_bench.cli.generate import generate
+from tensegrity_bench.cli.hw import app as hw_app
 from tensegrity_bench.cli.render import rollout, view
 from tensegrity_bench.cli.train import train
 
@@ -33,6 +34,7 @@ app.command(name="info")(info)
 app.command(name="train")(train)
 app.command(name="submit")(submit_cmd)
 app.command(name="leaderboard")(leaderboard_cmd)
+app.add_typer(hw_app, name="hw")
 
 
 def _version(value: bool) -> None:

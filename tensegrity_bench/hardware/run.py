@@ -1,0 +1,166 @@
+"""A hardware trial: policy -> HardwareEnv at 50 Hz -> results JSON in the eval format, marked hardware.
+
+``twin=True`` runs the same loop against an in-process DigitalTwin on a private virtual CAN channel
+and a loopback MoCap port. Ctrl-C and SIGTERM end the trial with the motors in the safe state.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import os
+import signal
+import socket
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tensegrity_bench import __version__
+from tensegrity_bench.evaluation import metrics
+from tensegrity_bench.hardware.bus import MotorBus, open_bus
+from tensegrity_bench.hardware.config import RobotConfig, load_config
+from tensegrity_bench.hardware.env import HardwareEnv, open_log
+from tensegrity_bench.hardware.mocap import CsvMocap, MocapSource, UdpMocap
+from tensegrity_bench.morphology import load_morphology
+from tensegrity_bench.policy import Policy
+
+HARDWARE_SUITE_VERSION = 1
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextmanager
+def stop_on_signals(stop: threading.Event) -> Iterator[None]:
+    """SIGINT / SIGTERM set ``stop`` (the loop then puts the motors in the safe state)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    for s in old:
+        signal.signal(s, lambda *_: stop.set())
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+
+
+def hw_eval(
+    policy_path: Path,
+    config_path: Path,
+    task: str,
+    duration: float,
+    twin: bool = False,
+    dry_run: bool = False,
+    log_path: Path | None = None,
+    stop: threading.Event | None = None,
+) -> dict[str, Any]:
+    """Run one trial and return its results dict (see module docstring)."""
+    policy = Policy(policy_path)
+    probe = load_config(config_path)
+    actuators = list(load_morphology(probe.bars).graph["actuators"])
+    config = load_config(config_path, actuators)
+    stop = stop or threading.Event()
+    twin_obj = None
+    channel, port = None, config.mocap_port
+    if twin:
+        from dataclasses import replace
+
+        from tensegrity_bench.hardware.twin import DigitalTwin
+
+        config = replace(config, interface="virtual", mocap_source="udp")
+        channel, port = f"tbench-twin-{os.getpid()}-{id(stop)}", free_udp_port()
+        twin_obj = DigitalTwin(config, channel=channel, mocap_port=port)
+    bus = None if dry_run and not twin else open_bus(config, channel)
+    mocap: MocapSource = CsvMocap(Path(config.mocap_path)) if config.mocap_source == "csv" else UdpMocap(port)
+    log = open_log(log_path or Path(config.log))
+    motors = MotorBus(config, bus, actuators, dry_run=dry_run)
+    env = HardwareEnv(config, motors, mocap, task=task, obs_mode=policy.meta.obs_mode, log=log)
+    policy.bind(env)
+    if twin_obj is not None:
+        twin_obj.start()
+    path, failure, steps = [], None, 0
+    try:
+        with stop_on_signals(stop):
+            obs, info = env.reset(seed=0)
+            start, yaw0 = info["com_xy"], info["yaw"]
+            path.append(start)
+            for _ in range(round(duration * 50)):
+                if stop.is_set():
+                    failure = "stopped by signal"
+                    break
+                batch = {k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else obs[None]
+                obs, _, terminated, _, info = env.step(policy.act(batch)[0])
+                path.append(info["com_xy"])
+                steps += 1
+                if terminated:
+                    failure = info.get("failure")
+                    break
+    finally:
+        env.close()
+        log.close()
+        mocap.close()
+        if bus is not None:
+            bus.shutdown()
+        if twin_obj is not None:
+            twin_obj.stop()
+    return _results(
+        policy,
+        config,
+        task,
+        np.asarray(path),
+        start,
+        yaw0,
+        info.get("yaw", yaw0),
+        info.get("target_xy"),
+        steps,
+        env,
+        failure,
+        twin,
+    )
+
+
+def _results(
+    policy: Policy,
+    config: RobotConfig,
+    task: str,
+    path: np.ndarray,
+    start: np.ndarray,
+    yaw0: float,
+    yaw1: float,
+    target: np.ndarray | None,
+    steps: int,
+    env: HardwareEnv,
+    failure: str | None,
+    twin: bool,
+) -> dict[str, Any]:
+    seconds = max(steps, 1) / 50.0
+    if task == "tracking" and target is not None:
+        values = metrics.tracking_metrics(path, start, target)
+    else:
+        values = metrics.turning_metrics(yaw0, yaw1, start, path[-1], seconds, 1.0 if task == "turn-ccw" else -1.0)
+    values["speed_m_s"] = float(np.linalg.norm(path[-1] - path[0]) / seconds)
+    late = np.asarray(env.timing) * 1000 if env.timing else np.zeros(1)
+    return {
+        "format": 1, "suite": "hardware", "suite_version": HARDWARE_SUITE_VERSION, "hardware": True, "twin": twin,
+        "quick": False, "seed": 0, "tbench_version": __version__,
+        "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        "policy": {"path": str(policy.path), "sha256": policy.sha256, "metadata": policy.meta.__dict__},
+        "timing": {"steps": steps, "jitter_ms_p50": float(np.percentile(late, 50)),
+                   "jitter_ms_p95": float(np.percentile(late, 95)), "jitter_ms_max": float(late.max()),
+                   "missed_deadlines": env.missed},
+        "cells": [{
+            "key": f"{task}/{config.bars}bar/none", "task": task, "bars": config.bars, "perturbation": "none",
+            "level": None, "episodes": 1, "steps": steps,
+            "metrics": {k: {"mean": float(v), "ci_low": float(v), "ci_high": float(v)} for k, v in values.items()},
+            "flagged": [] if failure is None else [{"seed": 0, "flags": [failure]}],
+            "path": np.round(path, 4).tolist(),
+        }],
+    }  # fmt: skip

@@ -1,0 +1,221 @@
+"""Hardware adapter on python-can's virtual bus: codec, mapping, safety, watchdog, signals, twin loop, config."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+import torch
+
+from tensegrity_bench.hardware.bus import MotorBus
+from tensegrity_bench.hardware.codec import MITCodec, MITRanges, float_to_uint, uint_to_float
+from tensegrity_bench.hardware.config import HardwareConfigError, load_config
+from tensegrity_bench.hardware.mocap import UdpMocap, pack_frame, send_frame, unpack_frame
+from tensegrity_bench.hardware.run import free_udp_port, hw_eval
+from tensegrity_bench.hardware.safety import CommandFilter, Watchdog
+from tensegrity_bench.morphology import load_morphology
+from tensegrity_bench.policy import PolicyMeta, save_policy
+
+from .test_cli import run_cli
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "robot.toml"
+ACTUATORS = list(load_morphology(3).graph["actuators"])
+
+
+def test_codec_round_trip_at_the_range_limits() -> None:
+    codec, r = MITCodec(), MITRanges()
+    for p, v, kp, kd, t in [
+        (r.p_max, r.v_max, r.kp_max, r.kd_max, r.t_max),
+        (-r.p_max, -r.v_max, 0.0, 0.0, -r.t_max),
+        (0.3, -1.0, 20.0, 1.0, 0.5),
+    ]:
+        msg = codec.command(7, p, v, kp, kd, t)
+        assert len(msg.data) == 8 and msg.arbitration_id == 7 and not msg.is_extended_id
+        back = codec.decode_command(msg)
+        steps = (2 * r.p_max / 65535, 2 * r.v_max / 4095, r.kp_max / 4095, r.kd_max / 4095, 2 * r.t_max / 4095)
+        assert all(abs(a - b) <= s / 2 + 1e-12 for a, b, s in zip(back, (p, v, kp, kd, t), steps, strict=True))
+    assert codec.decode_command(codec.command(1, 99.0, 0, 0, 0, 0))[0] == pytest.approx(r.p_max)  # clamped
+    state = codec.decode(codec.reply(5, -r.p_max, r.v_max, 3.0))
+    assert (
+        state.motor_id == 5 and state.position == pytest.approx(-r.p_max) and state.velocity == pytest.approx(r.v_max)
+    )
+    assert state.torque == pytest.approx(3.0, abs=2 * r.t_max / 4095)
+    assert bytes(codec.enter(3).data).hex() == "fffffffffffffffc"
+    assert bytes(codec.exit(3).data).hex() == "fffffffffffffffd"
+    assert bytes(codec.zero(3).data).hex() == "fffffffffffffffe"
+    assert uint_to_float(float_to_uint(0.0, -1, 1, 12), -1, 1, 12) == pytest.approx(0.0, abs=1e-3)
+
+
+def test_length_angle_mapping_both_ways() -> None:
+    motor = load_config(EXAMPLE, ACTUATORS).motors[0]
+    assert motor.angle_of(motor.l_zero) == 0.0
+    assert motor.angle_of(motor.l_zero - 0.3) == pytest.approx(0.3 / motor.spool_radius)  # shorter: positive
+    for length in (0.1, 0.45, 0.8):
+        assert motor.length_of(motor.angle_of(length)) == pytest.approx(length)
+    from dataclasses import replace
+
+    rotor = replace(motor, rotor_angle=True, direction=-1.0)
+    assert rotor.angle_of(0.4) == pytest.approx(-10.0 * (0.45 - 0.4) / 0.03)
+    assert rotor.length_of(rotor.angle_of(0.7)) == pytest.approx(0.7)
+
+
+def test_clamp_and_slew_limit() -> None:
+    f = CommandFilter(0.1, 0.8, slew_m_per_s=0.5, dt=0.02)
+    assert np.allclose(f(np.array([0.0, 0.9, 0.5])), [0.1, 0.8, 0.5])
+    assert np.allclose(f(np.array([0.8, 0.1, 0.5])), [0.11, 0.79, 0.5])  # at most 0.01 m per 20 ms step
+
+
+def test_watchdog_trips_on_stale_mocap_and_can_errors_and_stays_tripped() -> None:
+    dog = Watchdog(stale_s=0.1)
+    assert dog.check(10.0, 9.95, None) is None
+    assert "MoCap stale" in dog.check(10.2, 10.0, None)
+    assert "MoCap stale" in dog.check(10.3, 10.29, None)  # latched
+    assert "CAN error: bus-off" in Watchdog(0.1).check(1.0, 1.0, "bus-off")
+    assert "no frame yet" in Watchdog(0.1).check(1.0, None, None)
+
+
+def test_motor_bus_on_the_virtual_bus_logs_and_holds() -> None:
+    config = load_config(EXAMPLE, ACTUATORS)
+    channel = f"tbench-test-{time.monotonic_ns()}"
+    tx, rx = can.Bus(interface="virtual", channel=channel), can.Bus(interface="virtual", channel=channel)
+    motors = MotorBus(config, tx, ACTUATORS)
+    motors.enable()
+    motors.command(np.full(6, 0.45))
+    motors.hold()
+    got = [rx.recv(timeout=1) for _ in range(18)]
+    assert [bytes(m.data).hex() for m in got[:6]] == ["fffffffffffffffc"] * 6
+    codec = MITCodec(config.ranges)
+    assert codec.decode_command(got[6])[0] == pytest.approx(0.0, abs=1e-3)  # l_zero -> angle 0
+    assert bytes(got[12].data) == bytes(got[6].data)  # hold repeats the last command
+    sent, _ = motors.take_log()
+    assert len(sent) == 18 and sent[0] == {"id": "0x001", "data": "fffffffffffffffc"}
+    tx.shutdown()
+    rx.shutdown()
+
+
+def test_mocap_frames_round_trip_over_udp() -> None:
+    markers = {10: np.array([0.1, 0.2, 0.3]), 11: np.array([-1.0, 0.0, 2.5])}
+    stamp, back = unpack_frame(pack_frame(12.5, markers))
+    assert stamp == 12.5 and all(np.allclose(back[k], v, atol=1e-6) for k, v in markers.items())
+    assert unpack_frame(b"junk") is None
+    port = free_udp_port()
+    source = UdpMocap(port)
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        send_frame(s, ("127.0.0.1", port), 1.0, markers)
+        send_frame(s, ("127.0.0.1", port), 2.0, {10: np.zeros(3)})
+    time.sleep(0.05)
+    assert source.latest()[0] == 2.0 and source.received is not None
+    source.close()
+
+
+def _policy(tmp: Path, obs_mode: str = "flat") -> Path:
+    if obs_mode == "flat":
+        module = torch.nn.Sequential(torch.nn.Linear(38, 6), torch.nn.Tanh())
+    else:
+        from tensegrity_bench.baselines.networks import GraphActor
+        from tensegrity_bench.baselines.sac import ExportedGraphPolicy
+
+        module = ExportedGraphPolicy(GraphActor(2))
+    return save_policy(module, tmp / f"{obs_mode}.pt", PolicyMeta(obs_mode, "tracking", 3, "test", obs_mode))
+
+
+@pytest.mark.parametrize("obs_mode", ["flat", "graph"])
+def test_full_hw_eval_loop_against_the_twin(tmp_path: Path, obs_mode: str) -> None:
+    log = tmp_path / "log.jsonl"
+    results = hw_eval(_policy(tmp_path, obs_mode), EXAMPLE, "tracking", 2.0, twin=True, log_path=log)
+    assert results["hardware"] and results["suite"] == "hardware"
+    timing, cell = results["timing"], results["cells"][0]
+    assert timing["steps"] == 100 and not cell["flagged"]
+    assert timing["jitter_ms_p50"] < 5.0 and timing["missed_deadlines"] <= 5
+    m = {k: v["mean"] for k, v in cell["metrics"].items()}
+    assert 1.0 < m["final_distance"] < 3.0 and m["speed_m_s"] < 1.0  # the robot stayed on the ground, near start
+    lines = [json.loads(x) for x in log.read_text().splitlines()]
+    assert len(lines) == 100 and lines[0]["can_tx"][0]["data"] == "fffffffffffffffc"
+    assert all(len(x["mocap"]) == 6 for x in lines) and all(x["fault"] is None for x in lines)
+    assert any(x["can_rx"] for x in lines)  # the twin answered
+
+
+def test_stale_mocap_stops_the_trial_in_the_safe_state(tmp_path: Path, monkeypatch) -> None:
+    from tensegrity_bench.hardware import twin as twin_module
+
+    monkeypatch.setattr(twin_module, "MOCAP_HZ", 1.0)  # frames 1 s apart: older than stale_s = 0.1 s
+    log = tmp_path / "log.jsonl"
+    results = hw_eval(_policy(tmp_path), EXAMPLE, "tracking", 3.0, twin=True, log_path=log)
+    flags = results["cells"][0]["flagged"][0]["flags"]
+    assert "MoCap stale" in flags[0] and results["timing"]["steps"] < 150
+    last = json.loads(log.read_text().splitlines()[-1])
+    assert last["sent_length"] is None and last["fault"].startswith("MoCap stale")
+    assert last["can_tx"], "the safe state (hold) was commanded"
+
+
+def test_a_signal_ends_the_trial_with_motors_safe(tmp_path: Path) -> None:
+    stop = threading.Event()
+    threading.Timer(0.6, stop.set).start()
+    log = tmp_path / "log.jsonl"
+    results = hw_eval(_policy(tmp_path), EXAMPLE, "tracking", 5.0, twin=True, log_path=log, stop=stop)
+    assert results["cells"][0]["flagged"][0]["flags"] == ["stopped by signal"]
+    assert results["timing"]["steps"] < 100
+
+
+def _bad(tmp: Path, old: str, new: str) -> Path:
+    path = tmp / "robot.toml"
+    text = EXAMPLE.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "needle"),
+    [
+        ('interface = "socketcan"', 'interface = "carrier-pigeon"', "can.interface 'carrier-pigeon' is unknown"),
+        ('cable = "motor_1_5"', 'cable = "motor_9_9"', "no motor for cable motor_1_5"),
+        ("id = 6", "id = 5", "motor id 5 is used by more than one motor"),
+        ('"15" = 5', '"15" = 4', "no marker for end cap 5"),
+        ("id = 1\n", "id = 4096\n", "11-bit CAN id"),
+        ('on_fault = "hold"', 'on_fault = "panic"', "safety.on_fault must be"),
+    ],
+)
+def test_bad_config_is_one_clear_error_before_anything_is_sent(
+    tmp_path: Path, old: str, new: str, needle: str, monkeypatch, capsys
+) -> None:
+    path = _bad(tmp_path, old, new)
+    with pytest.raises(HardwareConfigError):
+        load_config(path, ACTUATORS)
+    out = tmp_path / "res.json"
+    code = run_cli(
+        ["hw", "eval", str(_policy(tmp_path)), "--config", str(path), "--twin", "--out", str(out)], monkeypatch
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and needle in err and err.count("\n") == 1, err
+    assert not out.exists()
+
+
+def test_hw_cli_twin_run_writes_results(tmp_path: Path, monkeypatch, capsys) -> None:
+    out = tmp_path / "hw.json"
+    args = [
+        "hw",
+        "eval",
+        str(_policy(tmp_path)),
+        "--config",
+        str(EXAMPLE),
+        "--twin",
+        "--duration",
+        "1",
+        "--out",
+        str(out),
+        "--log",
+        str(tmp_path / "l.jsonl"),
+    ]
+    assert run_cli(args, monkeypatch) == 0
+    assert json.loads(out.read_text())["hardware"] is True
+    assert run_cli(["hw", "zero", "--config", str(EXAMPLE), "--dry-run"], monkeypatch) == 0
+    assert "fffffffffffffffe" in capsys.readouterr().out
