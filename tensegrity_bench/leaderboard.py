@@ -107,6 +107,10 @@ def rows_for(
         )
     by_key = {c.get("key"): c for c in results["cells"]}
     expected = {c.key: c for c in suite.cells}
+    if suite.name == "hardware":  # one trial per file: any cell of the suite, and nothing else
+        if not results.get("hardware") or not by_key or not set(by_key) <= set(expected):
+            raise LeaderboardError(f"{source} is not a `tbench hw eval` result of a hardware cell")
+        expected = {k: v for k, v in expected.items() if k in by_key}
     missing = sorted(set(expected) - set(by_key))
     if missing:
         raise LeaderboardError(f"{source} lacks {len(missing)} cell(s) of the suite, e.g. {missing[0]!r}")

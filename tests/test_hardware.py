@@ -219,3 +219,31 @@ def test_hw_cli_twin_run_writes_results(tmp_path: Path, monkeypatch, capsys) -> 
     assert json.loads(out.read_text())["hardware"] is True
     assert run_cli(["hw", "zero", "--config", str(EXAMPLE), "--dry-run"], monkeypatch) == 0
     assert "fffffffffffffffe" in capsys.readouterr().out
+
+
+def test_report_and_hardware_board(tmp_path: Path, monkeypatch, capsys) -> None:
+    out = tmp_path / "hw.json"
+    args = [
+        "hw",
+        "eval",
+        str(_policy(tmp_path)),
+        "--config",
+        str(EXAMPLE),
+        "--twin",
+        "--duration",
+        "1",
+        "--out",
+        str(out),
+        "--log",
+        str(tmp_path / "l.jsonl"),
+    ]
+    assert run_cli(args, monkeypatch) == 0
+    figure = tmp_path / "svr.png"
+    assert run_cli(["hw", "report", str(out), "--out", str(figure), "--episodes", "1"], monkeypatch) == 0
+    printed = capsys.readouterr().out
+    assert figure.read_bytes()[:4] == b"\x89PNG" and "forward_speed_m_s" in printed and "yaw_rate_deg_s" in printed
+    root = tmp_path / "boards"
+    assert run_cli(["submit", str(out), "--name", "twin-trial", "--root", str(root)], monkeypatch) == 0
+    assert (root / "hardware.csv").read_text().count("twin-trial") >= 4
+    assert run_cli(["eval", str(tmp_path / "flat.pt"), "--suite", "hardware"], monkeypatch) == 2
+    assert "tbench hw eval" in capsys.readouterr().err

@@ -62,10 +62,9 @@ def main() -> None:
     except typer.Abort:
         typer.echo("aborted", err=True)
         sys.exit(130)
-    except Exception as err:  # click's own usage errors
-        import click
-
-        if isinstance(err, click.ClickException):
+    except Exception as err:
+        # Typer's bundled click raises its usage errors (unknown option, bad value) as ClickException.
+        if hasattr(err, "format_message") and hasattr(err, "exit_code"):
             typer.echo(f"error: {err.format_message()}", err=True)
             sys.exit(err.exit_code)
         raise

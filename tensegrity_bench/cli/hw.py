@@ -113,3 +113,34 @@ def hw_sim_robot_cmd(
         while not stop.is_set() and time.monotonic() < end:
             time.sleep(0.05)
         typer.echo(f"answered {twin.frames_answered} motor frames")
+
+
+@app.command("report")
+def hw_report_cmd(
+    results: Annotated[Path, typer.Argument(help="A results JSON from `tbench hw eval`.")],
+    out: Annotated[Path, typer.Option(help="Figure (PNG).")] = Path("results/figures/sim_vs_real.png"),
+    episodes: Annotated[int, typer.Option(help="Simulated episodes to compare with.")] = 5,
+) -> None:
+    """Set a hardware trial beside simulation of the same policy: speed, yaw rate, CoM drift, paths."""
+    from tensegrity_bench.hardware.report import report
+    from tensegrity_bench.policy import PolicyError
+
+    if not results.is_file():
+        raise UserError(f"results file {results} does not exist")
+    try:
+        data = json.loads(results.read_text())
+    except json.JSONDecodeError:
+        raise UserError(f"{results} is not valid JSON") from None
+    if not isinstance(data, dict) or not data.get("hardware") or "yaw_start" not in data.get("cells", [{}])[0]:
+        raise UserError(f"{results} is not a `tbench hw eval` result")
+    if episodes < 1:
+        raise UserError(f"--episodes must be >= 1, got {episodes}")
+    check_writable_dir(out.parent, "--out")
+    try:
+        numbers = report(data, out, episodes)
+    except PolicyError as err:
+        raise UserError(str(err)) from None
+    for name in ("forward_speed_m_s", "yaw_rate_deg_s", "com_drift_m"):
+        hw, sim = numbers["hardware"][name], numbers["simulation"][name]
+        typer.echo(f"{name:18s} hardware {hw:10.4f}   simulation {sim:10.4f}")
+    typer.echo(f"wrote {out}")

@@ -137,3 +137,13 @@ def trajectory() -> Suite:
 
     cells = tuple(Cell("tracking", 3, episodes=3, steps=TRAJECTORY_STEPS, trajectory=name) for name in TRAJECTORIES)
     return Suite("trajectory", 1, cells, "paper Fig. 6: a planner switching primitives along waypoints")
+
+
+@register_suite("hardware")
+def hardware() -> Suite:
+    """Physical-robot trials (``tbench hw eval``): one trial per primitive on the 3-bar robot.
+
+    A hardware results file holds the one cell of its task; the board accepts any of these cells.
+    """
+    cells = tuple(Cell(task, 3, episodes=1) for task in TASKS)
+    return Suite("hardware", 1, cells, "paper Sec. V-F: sim-to-real trials of the three primitives")

@@ -162,5 +162,7 @@ def _results(
             "metrics": {k: {"mean": float(v), "ci_low": float(v), "ci_high": float(v)} for k, v in values.items()},
             "flagged": [] if failure is None else [{"seed": 0, "flags": [failure]}],
             "path": np.round(path, 4).tolist(),
+            "yaw_start": yaw0,
+            "yaw_end": yaw1,
         }],
     }  # fmt: skip
