@@ -2,7 +2,8 @@
 
 Both sides run the same number of control steps with the same 20 physics substeps and the same
 pre-drawn actions, in the same process, alternating rounds so that machine drift hits both; the
-figure that matters is the ratio.
+figure that matters is the ratio. Both are single-threaded and CPU-bound, so they are timed in
+process CPU time: on a shared virtual machine, wall time also counts the time other guests took.
 """
 
 from __future__ import annotations
@@ -45,15 +46,15 @@ def measure(
     for _ in range(rounds):
         env.reset(seed=0)
         data.qpos[:], data.qvel[:], data.act[:] = robot.data.qpos, robot.data.qvel, robot.data.act
-        start = time.perf_counter()
+        start = time.process_time()
         for k in range(steps):
             data.ctrl[:] = lengths[k]
             mujoco.mj_step(model, data, substeps)
-        best_raw = max(best_raw, steps / (time.perf_counter() - start))
+        best_raw = max(best_raw, steps / (time.process_time() - start))
         env.reset(seed=0)
-        start = time.perf_counter()
+        start = time.process_time()
         for k in range(steps):
             env.step(actions[k])
-        best_env = max(best_env, steps / (time.perf_counter() - start))
+        best_env = max(best_env, steps / (time.process_time() - start))
     env.close()
     return EnvOverhead(env_id, bars, obs_mode, best_raw, best_env)

@@ -17,8 +17,8 @@ from tensegrity_bench.envs import ENV_IDS
 def bench_env(
     bars: Annotated[list[int] | None, typer.Option("--bars", help="Bar counts to measure; repeatable.")] = None,
     env_id: Annotated[str, typer.Option("--env", help="Env id.")] = "tbench/Tracking-v0",
-    steps: Annotated[int, typer.Option(help="Control steps per side and round.")] = 2000,
-    rounds: Annotated[int, typer.Option(help="Alternating rounds; the best of each side is kept.")] = 3,
+    steps: Annotated[int, typer.Option(help="Control steps per side and round.")] = 500,
+    rounds: Annotated[int, typer.Option(help="Alternating rounds; the best of each side is kept.")] = 9,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
 ) -> None:
     """Measure the env's overhead over raw mujoco.mj_step (same model, 20 substeps, same actions)."""

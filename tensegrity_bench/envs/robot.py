@@ -54,7 +54,10 @@ class Robot:
         self.nominal_tendon_stiffness = self.model.tendon_stiffness.copy()  # N/m, perturbations restore it
         self.nominal_gravity = self.model.opt.gravity.copy()
         self._warnings = self.data.warning.number  # live view of MuJoCo's warning counters
-        self._instability = np.array([int(w) for w in INSTABILITY_WARNINGS])
+        codes = sorted(int(w) for w in INSTABILITY_WARNINGS)
+        if codes != list(range(codes[0], codes[-1] + 1)):
+            raise RuntimeError("MuJoCo's instability warnings are no longer contiguous")
+        self._instability = slice(codes[0], codes[-1] + 1)  # a view: cheaper than fancy indexing
         self.substeps = self.spec.substeps
         self.control_dt = self.spec.control_dt
         # Row 0 averages all caps (centroid), row 1 is right-polygon minus left-polygon centroid.

@@ -97,10 +97,14 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         self._edge_buf = np.concatenate([np.zeros((len(self.edge_type), 1), np.float32), self._edge_onehot], axis=1)
 
     # --- observation -------------------------------------------------------------------------
-    def _observe(self, caps: np.ndarray, com_xy: np.ndarray) -> Any:
-        for pert in self.perturbations:
-            caps = pert.observe_caps(caps, self.np_random)
-        centroid, _ = self.robot.centroid_and_lateral(caps)
+    def _observe(self, caps: np.ndarray, com_xy: np.ndarray, centroid: np.ndarray | None = None) -> Any:
+        """Observation from the end caps; ``centroid`` may be passed in when the caps are the true ones."""
+        if self.perturbations:
+            for pert in self.perturbations:
+                caps = pert.observe_caps(caps, self.np_random)
+            centroid = None
+        if centroid is None:
+            centroid, _ = self.robot.centroid_and_lateral(caps)
         rel = caps - centroid
         vel = self.robot.cap_velocities()
         task = self.task.task_vector(com_xy)
@@ -153,7 +157,7 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
             info.update(failure=failure, com_xy=com_before.copy(), yaw=yaw_before, reward_task=0.0, reward_ctrl=0.0)
             return self._zero_obs(), 0.0, True, False, info
         caps = self.robot.caps()
-        _, lateral = self.robot.centroid_and_lateral(caps)
+        centroid, lateral = self.robot.centroid_and_lateral(caps)
         com_after = self.robot.com_xy()
         yaw_raw = math.atan2(-lateral[0], lateral[1])
         self._yaw = yaw_before + math.remainder(yaw_raw - yaw_before, math.tau)  # unwrap
@@ -161,7 +165,7 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         r_task = self.task.reward_task(com_before, com_after, yaw_before, self._yaw)
         r_ctrl = control_cost(lengths, self.robot.nominal_length)
         info.update(com_xy=com_after.copy(), yaw=self._yaw, reward_task=r_task, reward_ctrl=r_ctrl)
-        return self._observe(caps, com_after), r_task - r_ctrl, False, False, info
+        return self._observe(caps, com_after, centroid), r_task - r_ctrl, False, False, info
 
     def _actuate(self, lengths: np.ndarray) -> np.ndarray:
         for pert in self.perturbations:
