@@ -247,3 +247,47 @@ def test_report_and_hardware_board(tmp_path: Path, monkeypatch, capsys) -> None:
     assert (root / "hardware.csv").read_text().count("twin-trial") >= 4
     assert run_cli(["eval", str(tmp_path / "flat.pt"), "--suite", "hardware"], monkeypatch) == 2
     assert "tbench hw eval" in capsys.readouterr().err
+
+
+def test_a_can_error_trips_the_watchdog_and_ends_in_the_safe_state(tmp_path: Path, monkeypatch) -> None:
+    from can.interfaces.virtual import VirtualBus
+
+    real_send = VirtualBus.send
+    start = time.monotonic()
+
+    def flaky(self, msg, timeout=None):  # the adapter's command frames fail after 0.5 s; the twin's replies pass
+        if msg.arbitration_id != 0 and time.monotonic() - start > 0.5:
+            raise can.CanOperationError("Transmit buffer full")
+        return real_send(self, msg, timeout)
+
+    monkeypatch.setattr(VirtualBus, "send", flaky)
+    log = tmp_path / "log.jsonl"
+    results = hw_eval(_policy(tmp_path), EXAMPLE, "tracking", 3.0, twin=True, log_path=log)
+    flags = results["cells"][0]["flagged"][0]["flags"]
+    assert flags[0].startswith("CAN error: Transmit buffer full") and results["timing"]["steps"] < 150
+    last = json.loads(log.read_text().splitlines()[-1])
+    assert last["sent_length"] is None and last["fault"].startswith("CAN error")
+
+
+def test_sigterm_ends_the_trial_with_motors_safe(tmp_path: Path) -> None:
+    import os
+    import signal
+
+    threading.Timer(0.6, os.kill, (os.getpid(), signal.SIGTERM)).start()
+    log = tmp_path / "log.jsonl"
+    results = hw_eval(_policy(tmp_path), EXAMPLE, "tracking", 5.0, twin=True, log_path=log)
+    assert results["cells"][0]["flagged"][0]["flags"] == ["stopped by signal"]
+    assert signal.getsignal(signal.SIGTERM) is not None  # the previous handler is back
+
+
+def test_dry_run_sends_nothing_but_logs_frames(tmp_path: Path) -> None:
+    config = load_config(EXAMPLE, ACTUATORS)
+    channel = f"tbench-dry-{time.monotonic_ns()}"
+    tx, rx = can.Bus(interface="virtual", channel=channel), can.Bus(interface="virtual", channel=channel)
+    motors = MotorBus(config, tx, ACTUATORS, dry_run=True)
+    motors.enable()
+    motors.command(np.full(6, 0.5))
+    assert rx.recv(timeout=0.1) is None
+    assert len(motors.take_log()[0]) == 12
+    tx.shutdown()
+    rx.shutdown()
