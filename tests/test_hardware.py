@@ -199,7 +199,7 @@ def test_bad_config_is_one_clear_error_before_anything_is_sent(
     assert not out.exists()
 
 
-def test_hw_cli_twin_run_writes_results(tmp_path: Path, monkeypatch, capsys) -> None:
+def test_hw_cli_eval_zero_report_and_hardware_board(tmp_path: Path, monkeypatch, capsys) -> None:
     out = tmp_path / "hw.json"
     args = [
         "hw",
@@ -219,25 +219,6 @@ def test_hw_cli_twin_run_writes_results(tmp_path: Path, monkeypatch, capsys) -> 
     assert json.loads(out.read_text())["hardware"] is True
     assert run_cli(["hw", "zero", "--config", str(EXAMPLE), "--dry-run"], monkeypatch) == 0
     assert "fffffffffffffffe" in capsys.readouterr().out
-
-
-def test_report_and_hardware_board(tmp_path: Path, monkeypatch, capsys) -> None:
-    out = tmp_path / "hw.json"
-    args = [
-        "hw",
-        "eval",
-        str(_policy(tmp_path)),
-        "--config",
-        str(EXAMPLE),
-        "--twin",
-        "--duration",
-        "1",
-        "--out",
-        str(out),
-        "--log",
-        str(tmp_path / "l.jsonl"),
-    ]
-    assert run_cli(args, monkeypatch) == 0
     figure = tmp_path / "svr.png"
     assert run_cli(["hw", "report", str(out), "--out", str(figure), "--episodes", "1"], monkeypatch) == 0
     printed = capsys.readouterr().out

@@ -7,10 +7,10 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from tensegrity_bench.cli.errors import UserError, check_writable_dir
+from tensegrity_bench.cli.progress import progress_bar
 
 HEADLINE = {  # the metrics shown in the summary table, per task
     "tracking": ("rms_final_distance", "success", "return"),
@@ -100,15 +100,8 @@ def eval_cmd(
     torch.set_num_threads(1)  # the policy call is small; leave the cores to the env workers
     total = sum(c.episodes * c.steps for c in chosen.cells)
     console = Console()
-    columns = (
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-    )
     try:
-        with Progress(*columns, console=console, transient=True) as bar:
+        with progress_bar(console, transient=True) as bar:
             job = bar.add_task(f"{chosen.name}: env steps", total=total)
             results = evaluate(
                 chosen,

@@ -6,9 +6,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from tensegrity_bench.cli.errors import UserError, check_writable_dir
+from tensegrity_bench.cli.progress import progress_bar
 
 ALGOS = ("g-sac", "m-sac", "ppo", "td3")
 TASKS = ("tracking", "turn-ccw", "turn-cw")
@@ -76,14 +76,7 @@ def train(
         except rundir.RunDirError as err:
             raise UserError(str(err)) from None
 
-    columns = (
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-    )
-    with Progress(*columns) as bar:
+    with progress_bar() as bar:
         job = bar.add_task(f"{run.name}", total=config.steps)
 
         def progress(step: int, sps: float, recent: float | None) -> None:
