@@ -13,6 +13,7 @@ from tensegrity_bench.cli.errors import UserError
 from tensegrity_bench.cli.evaluate import eval_cmd, info
 from tensegrity_bench.cli.generate import generate
 from tensegrity_bench.cli.hw import app as hw_app
+from tensegrity_bench.cli.plot import app as plot_app
 from tensegrity_bench.cli.render import rollout, view
 from tensegrity_bench.cli.train import train
 
@@ -35,6 +36,7 @@ app.command(name="train")(train)
 app.command(name="submit")(submit_cmd)
 app.command(name="leaderboard")(leaderboard_cmd)
 app.add_typer(hw_app, name="hw")
+app.add_typer(plot_app, name="plot")
 
 
 def _version(value: bool) -> None:

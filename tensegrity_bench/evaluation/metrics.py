@@ -2,7 +2,8 @@
 
 Tracking: final distance to the waypoint, its RMS over episodes (the paper's dispersion of final
 positions around the target), success within SUCCESS_RADIUS, mean lateral deviation from the
-start-target line. Turning: mean yaw rate in the asked direction (deg/s) and CoM drift (m).
+start-target line, and the final position in the target's frame (along, lateral; for Fig. 7).
+Turning: mean yaw rate in the asked direction (deg/s) and CoM drift (m).
 Trajectory: fraction of waypoints reached and mean path deviation (m). Every task: episodic return.
 """
 
@@ -37,13 +38,16 @@ def tracking_metrics(path: np.ndarray, start: np.ndarray, target: np.ndarray) ->
     """Metrics of one tracking episode from its CoM path [T, 2]."""
     direction = (target - start) / np.linalg.norm(target - start)
     rel = path - start
-    lateral = np.abs(direction[0] * rel[:, 1] - direction[1] * rel[:, 0])
+    signed = direction[0] * rel[:, 1] - direction[1] * rel[:, 0]  # left of the start-target line > 0
     final = float(np.linalg.norm(path[-1] - target))
+    to_target = float(np.linalg.norm(target - start))
     return {
         "final_distance": final,
         "success": float(final < SUCCESS_RADIUS),
-        "lateral_deviation": float(lateral.mean()),
+        "lateral_deviation": float(np.abs(signed).mean()),
         "progress": float(direction @ rel[-1]),
+        "final_along": float(direction @ rel[-1]) - to_target,  # final position in the target's frame
+        "final_lateral": float(signed[-1]),
     }
 
 

@@ -1,0 +1,82 @@
+"""``tbench plot``: the paper's figures from run directories and results files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from tensegrity_bench.cli.errors import UserError, check_writable_dir
+
+app = typer.Typer(help="Figures from runs and results (written to results/figures/).", no_args_is_help=True)
+FIGURES = Path("results") / "figures"
+
+
+def _results(path: Path, suite: str | None = None) -> dict:
+    if not path.is_file():
+        raise UserError(f"results file {path} does not exist")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        raise UserError(f"{path} is not valid JSON") from None
+    if not isinstance(data, dict) or "cells" not in data:
+        raise UserError(f"{path} is not a tbench results file")
+    if suite is not None and data.get("suite") != suite:
+        raise UserError(f"{path} is a {data.get('suite')!r} result; this figure needs the {suite!r} suite")
+    return data
+
+
+@app.command("curves")
+def curves(
+    runs: Annotated[list[Path], typer.Argument(help="Run directories (from `tbench train`).")],
+    out: Annotated[Path, typer.Option(help="PNG to write.")] = FIGURES / "learning_curves.png",
+) -> None:
+    """Learning curves against env steps and wall-clock (paper Fig. 4)."""
+    from tensegrity_bench.plots import learning_curves
+
+    for run in runs:
+        if not (run / "config.json").is_file() or not (run / "curve.csv").is_file():
+            raise UserError(f"{run} is not a run directory (needs config.json and curve.csv)")
+    check_writable_dir(out.parent, "--out")
+    typer.echo(f"wrote {learning_curves(runs, out)}")
+
+
+@app.command("nominal")
+def nominal(
+    results: Annotated[list[Path], typer.Argument(help="Nominal-suite results, one per policy.")],
+    out: Annotated[Path, typer.Option(help="PNG to write.")] = FIGURES / "tracking_turning.png",
+) -> None:
+    """Tracking dispersion per waypoint offset and yaw rates (paper Fig. 5)."""
+    from tensegrity_bench.plots import tracking_and_turning
+
+    data = [_results(p, "nominal") for p in results]
+    check_writable_dir(out.parent, "--out")
+    typer.echo(f"wrote {tracking_and_turning(data, out)}")
+
+
+@app.command("cross-morphology")
+def cross(
+    results: Annotated[Path, typer.Argument(help="A cross-morphology results file.")],
+    out: Annotated[Path, typer.Option(help="PNG to write.")] = FIGURES / "cross_morphology.png",
+) -> None:
+    """Final positions around the target on 3, 4 and 5 bars (paper Fig. 7)."""
+    from tensegrity_bench.plots import cross_morphology
+
+    data = _results(results, "cross-morphology")
+    check_writable_dir(out.parent, "--out")
+    typer.echo(f"wrote {cross_morphology(data, out)}")
+
+
+@app.command("robustness")
+def robust(
+    results: Annotated[Path, typer.Argument(help="A robustness results file.")],
+    out: Annotated[Path, typer.Option(help="PNG to write.")] = FIGURES / "robustness.png",
+) -> None:
+    """Tracking success and yaw rate per perturbation family and level (paper Fig. 8)."""
+    from tensegrity_bench.plots import robustness
+
+    data = _results(results, "robustness")
+    check_writable_dir(out.parent, "--out")
+    typer.echo(f"wrote {robustness(data, out)}")

@@ -1,0 +1,136 @@
+"""Figures of the paper from run directories and results files (matplotlib, Agg, deterministic PNG)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+SMOOTH = 10  # episodes in the moving average of a learning curve
+
+
+def _save(fig: Any, out: Path) -> Path:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(out, metadata={"Software": None})
+    plt.close(fig)
+    return out
+
+
+def _curve(run: Path) -> tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarray]:
+    config = json.loads((run / "config.json").read_text())
+    steps, wall, ret = [], [], []
+    with (run / "curve.csv").open(newline="") as fh:
+        for row in csv.DictReader(fh):
+            if row["episodic_return"]:
+                steps.append(int(row["step"]))
+                wall.append(float(row["wall_time_s"]))
+                ret.append(float(row["episodic_return"]))
+    r, s, w = np.asarray(ret), np.asarray(steps), np.asarray(wall)
+    if len(r) >= SMOOTH:  # trailing moving average, plotted at the episode that completes it
+        r, s, w = np.convolve(r, np.ones(SMOOTH) / SMOOTH, mode="valid"), s[SMOOTH - 1 :], w[SMOOTH - 1 :]
+    return config, s, w, r
+
+
+def learning_curves(runs: Sequence[Path], out: Path) -> Path:
+    """Paper Fig. 4: episodic return against env steps and against wall-clock, one line per run."""
+    tasks = sorted({json.loads((r / "config.json").read_text())["task"] for r in runs})
+    fig, axes = plt.subplots(len(tasks), 2, figsize=(9, 3 * len(tasks)), squeeze=False)
+    colors: dict[str, Any] = {}
+    for run in runs:
+        config, steps, wall, ret = _curve(run)
+        label = f"g-sac-{config['layers']}" if config["algo"] == "g-sac" else config["algo"]
+        color = colors.setdefault(label, f"C{len(colors)}")
+        row = tasks.index(config["task"])
+        axes[row, 0].plot(steps, ret, color=color, label=label, alpha=0.8)
+        axes[row, 1].plot(wall / 60, ret, color=color, label=label, alpha=0.8)
+    for row, task in enumerate(tasks):
+        axes[row, 0].set(xlabel="env steps", ylabel=f"{task} return ({SMOOTH}-episode mean)")
+        axes[row, 1].set(xlabel="wall-clock [min]")
+        handles, labels = axes[row, 0].get_legend_handles_labels()
+        unique = dict(zip(labels, handles, strict=True))
+        axes[row, 0].legend(unique.values(), unique.keys(), fontsize=8)
+    return _save(fig, out)
+
+
+def _cells(results: dict[str, Any]) -> list[dict[str, Any]]:
+    return results["cells"]
+
+
+def tracking_and_turning(results: Sequence[dict[str, Any]], out: Path) -> Path:
+    """Paper Fig. 5: tracking dispersion per waypoint offset, yaw rates of both turns, per policy."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.5))
+    for k, res in enumerate(results):
+        name = res["policy"]["metadata"]["name"]
+        tracking = [c for c in _cells(res) if c["task"] == "tracking" and c["offset_deg"] is not None]
+        offsets = [c["offset_deg"] for c in tracking]
+        m = [c["metrics"]["rms_final_distance"] for c in tracking]
+        a.errorbar(
+            np.asarray(offsets) + 1.5 * k,
+            [x["mean"] for x in m],
+            yerr=[[x["mean"] - x["ci_low"] for x in m], [x["ci_high"] - x["mean"] for x in m]],
+            fmt="o-",
+            capsize=3,
+            label=name,
+        )
+        turns = [c for c in _cells(res) if c["task"] in ("turn-ccw", "turn-cw")]
+        b.bar(
+            np.arange(len(turns)) + 0.35 * k,
+            [c["metrics"]["yaw_rate_deg_s"]["mean"] for c in turns],
+            width=0.35,
+            label=name,
+        )
+        b.set_xticks(np.arange(len(turns)) + 0.175 * (len(results) - 1), [c["task"] for c in turns])
+    a.set(xlabel="waypoint offset [deg]", ylabel="RMS final distance to target [m]")
+    b.set(ylabel="yaw rate in the asked direction [deg/s]")
+    a.legend(fontsize=8)
+    b.legend(fontsize=8)
+    return _save(fig, out)
+
+
+def cross_morphology(results: dict[str, Any], out: Path) -> Path:
+    """Paper Fig. 7: final positions in the target's frame (target at the origin) for 3, 4, 5 bars."""
+    cells = [c for c in _cells(results) if c["task"] == "tracking"]
+    fig, axes = plt.subplots(1, len(cells), figsize=(3.2 * len(cells), 3.2), squeeze=False)
+    for ax, cell in zip(axes[0], cells, strict=True):
+        along = [e["final_along"] for e in cell["per_episode"]]
+        lateral = [e["final_lateral"] for e in cell["per_episode"]]
+        ax.scatter(lateral, along, s=10, alpha=0.6)
+        ax.scatter([0], [0], marker="*", s=120, color="orange", label="target")
+        rms = cell["metrics"]["rms_final_distance"]["mean"]
+        ax.set(title=f"{cell['bars']} bars: RMS {rms:.2f} m", xlabel="lateral [m]", ylabel="along [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+    axes[0, 0].legend(fontsize=8)
+    return _save(fig, out)
+
+
+def robustness(results: dict[str, Any], out: Path) -> Path:
+    """Paper Fig. 8: tracking success and turning yaw rate against each perturbation family's level."""
+    families = sorted({c["perturbation"] for c in _cells(results)})
+    fig, axes = plt.subplots(2, len(families), figsize=(3.2 * len(families), 6), squeeze=False)
+    for col, family in enumerate(families):
+        cells = [c for c in _cells(results) if c["perturbation"] == family]
+        levels = sorted({json.dumps(c["level"]) for c in cells}, key=lambda s: json.loads(s))
+        x = np.arange(len(levels))
+        for row, (tasks, metric) in enumerate(
+            ((("tracking",), "success"), (("turn-ccw", "turn-cw"), "yaw_rate_deg_s"))
+        ):
+            for task in tasks:
+                by_level = {json.dumps(c["level"]): c["metrics"][metric] for c in cells if c["task"] == task}
+                means = [by_level[lv]["mean"] for lv in levels]
+                low = [by_level[lv]["mean"] - by_level[lv]["ci_low"] for lv in levels]
+                high = [by_level[lv]["ci_high"] - by_level[lv]["mean"] for lv in levels]
+                axes[row, col].errorbar(x, means, yerr=[low, high], fmt="o-", capsize=3, label=task)
+            axes[row, col].set_xticks(x, [str(json.loads(lv)) for lv in levels], rotation=45, fontsize=7)
+            axes[row, col].set(ylabel=metric if col == 0 else None)
+        axes[0, col].set_title(family)
+        axes[1, col].legend(fontsize=7)
+    return _save(fig, out)

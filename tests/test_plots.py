@@ -1,0 +1,51 @@
+"""`tbench plot`: every figure from real runs and results files, and clear errors on wrong inputs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from .test_cli import run_cli
+from .test_eval import EdgePolicy, write
+
+ROOT = Path(__file__).resolve().parents[1]
+NOMINAL = ROOT / "baselines" / "policies" / "nominal-commands.pt"
+
+
+def _png(path: Path) -> bool:
+    return path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_every_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    run = tmp_path / "run"
+    assert (
+        run_cli(["train", "--algo", "m-sac", "--steps", "1000", "--out", str(run), "--threads", "1"], monkeypatch) == 0
+    )
+    assert run_cli(["plot", "curves", str(run), "--out", str(tmp_path / "c.png")], monkeypatch) == 0
+    assert _png(tmp_path / "c.png")
+
+    nominal = tmp_path / "nominal.json"
+    assert run_cli(["eval", str(NOMINAL), "--suite", "nominal", "--quick", "--out", str(nominal)], monkeypatch) == 0
+    assert run_cli(["plot", "nominal", str(nominal), "--out", str(tmp_path / "n.png")], monkeypatch) == 0
+    assert _png(tmp_path / "n.png")
+
+    graph = write(tmp_path / "g.pt", EdgePolicy(), obs_mode="graph")
+    cross = tmp_path / "cross.json"
+    assert (
+        run_cli(["eval", str(graph), "--suite", "cross-morphology", "--quick", "--out", str(cross)], monkeypatch) == 0
+    )
+    assert run_cli(["plot", "cross-morphology", str(cross), "--out", str(tmp_path / "x.png")], monkeypatch) == 0
+    assert _png(tmp_path / "x.png")
+
+    robust = tmp_path / "rob.json"
+    assert run_cli(["eval", str(NOMINAL), "--suite", "robustness", "--quick", "--out", str(robust)], monkeypatch) == 0
+    assert run_cli(["plot", "robustness", str(robust), "--out", str(tmp_path / "r.png")], monkeypatch) == 0
+    assert _png(tmp_path / "r.png")
+
+    capsys.readouterr()
+    assert run_cli(["plot", "robustness", str(nominal), "--out", str(tmp_path / "bad.png")], monkeypatch) == 2
+    assert "needs the 'robustness' suite" in capsys.readouterr().err
+    assert run_cli(["plot", "curves", str(tmp_path)], monkeypatch) == 2
+    assert "is not a run directory" in capsys.readouterr().err
+    assert not (tmp_path / "bad.png").exists()
