@@ -50,7 +50,6 @@ class SACConfig:
     buffer_size: int = 1_000_000
     warmup: int = 256  # uniform random actions before the first update
     updates_per_step: int = 1
-    log_std_bounds: tuple[float, float] = (-20.0, 2.0)  # fixed by networks.LOG_STD_MIN/MAX
     eval_every: int = 10_000  # env steps between deterministic evaluation episodes
     checkpoint_minutes: float = 5.0  # wall-clock minutes between checkpoints
     threads: int = 2  # torch threads

@@ -43,7 +43,7 @@ def train(
             raise UserError(f"--resume {resume}: no checkpoint yet; start it again with --out")
         cls = SACConfig if raw["algo"] in ("g-sac", "m-sac") else SB3Config
         known = set(cls.__dataclass_fields__)
-        config = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items() if k in known})
+        config = cls(**{k: v for k, v in raw.items() if k in known})
         run = resume
     else:
         if algo not in ALGOS:
