@@ -2,7 +2,8 @@
 
 Shared with the SAC runs: learning rate 3e-4, discount 0.99, batch 128, MLP 2 x 128 (ReLU) for
 actor and critic, the same curve.csv / checkpoint / policy.pt layout (see rundir). TD3 also shares
-the replay size, warm-up, Polyak rate and one update per step.
+the replay size, warm-up, Polyak rate and one update per step. PPO collects whole rollouts of
+``n_steps``, so its budget rounds up to a multiple of 2048 env steps (100k -> 100,352).
 """
 
 from __future__ import annotations
