@@ -134,3 +134,20 @@ def robustness(results: dict[str, Any], out: Path) -> Path:
         axes[0, col].set_title(family)
         axes[1, col].legend(fontsize=7)
     return _save(fig, out)
+
+
+def trajectories(results: dict[str, Any], out: Path) -> Path:
+    """Paper Fig. 6: CoM paths of the composed infinity, spiral and flower runs over their waypoints."""
+    cells = _cells(results)
+    fig, axes = plt.subplots(1, len(cells), figsize=(3.4 * len(cells), 3.4), squeeze=False)
+    for ax, cell in zip(axes[0], cells, strict=True):
+        for k, ep in enumerate(cell["per_episode"]):
+            path = np.asarray(ep["path"])
+            ax.plot(path[:, 0], path[:, 1], color="#d62020", alpha=0.7, label="CoM" if k == 0 else None)
+        waypoints = np.vstack([[0.0, 0.0], cell["per_episode"][0]["waypoints"]])  # from the start
+        ax.plot(waypoints[:, 0], waypoints[:, 1], "o--", color="orange", label="waypoints")
+        reached = cell["metrics"]["waypoints_reached"]["mean"]
+        ax.set(title=f"{cell['task']}: {100 * reached:.0f} % reached", xlabel="x [m]", ylabel="y [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+    axes[0, 0].legend(fontsize=8)
+    return _save(fig, out)

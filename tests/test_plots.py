@@ -38,6 +38,12 @@ def test_every_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -
     assert run_cli(["plot", "cross-morphology", str(cross), "--out", str(tmp_path / "x.png")], monkeypatch) == 0
     assert _png(tmp_path / "x.png")
 
+    traj = tmp_path / "traj.json"
+    args = ["eval", "--policy", f"tracking={graph}", "--policy", f"turn-ccw={graph}", "--policy", f"turn-cw={graph}"]
+    assert run_cli([*args, "--suite", "trajectory", "--quick", "--out", str(traj)], monkeypatch) == 0
+    assert run_cli(["plot", "trajectory", str(traj), "--out", str(tmp_path / "t.png")], monkeypatch) == 0
+    assert _png(tmp_path / "t.png")
+
     robust = tmp_path / "rob.json"
     assert run_cli(["eval", str(NOMINAL), "--suite", "robustness", "--quick", "--out", str(robust)], monkeypatch) == 0
     assert run_cli(["plot", "robustness", str(robust), "--out", str(tmp_path / "r.png")], monkeypatch) == 0

@@ -80,3 +80,16 @@ def robust(
     data = _results(results, "robustness")
     check_writable_dir(out.parent, "--out")
     typer.echo(f"wrote {robustness(data, out)}")
+
+
+@app.command("trajectory")
+def traj(
+    results: Annotated[Path, typer.Argument(help="A trajectory results file.")],
+    out: Annotated[Path, typer.Option(help="PNG to write.")] = FIGURES / "trajectories.png",
+) -> None:
+    """Composed infinity, spiral and flower runs over their waypoints (paper Fig. 6)."""
+    from tensegrity_bench.plots import trajectories
+
+    data = _results(results, "trajectory")
+    check_writable_dir(out.parent, "--out")
+    typer.echo(f"wrote {trajectories(data, out)}")

@@ -74,7 +74,15 @@ def evaluate(
                 "steps": cell.steps,
                 "metrics": aggregate(values, seed + index),
                 "flagged": [{"seed": ep["seed"], "flags": ep["flags"]} for ep in episodes if ep["flags"]],
-                "per_episode": [{"seed": ep["seed"], "steps": ep["steps"], **ep["metrics"]} for ep in episodes],
+                "per_episode": [
+                    {
+                        "seed": ep["seed"],
+                        "steps": ep["steps"],
+                        **ep["metrics"],
+                        **{k: ep[k] for k in ("path", "waypoints") if k in ep},
+                    }
+                    for ep in episodes
+                ],
             }
             cells.append(record)
             if on_cell is not None:

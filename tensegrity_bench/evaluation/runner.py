@@ -22,6 +22,7 @@ from tensegrity_bench.evaluation import metrics, trajectory
 from tensegrity_bench.evaluation.suites import Cell
 
 TURN_SIGN = {"turn-ccw": 1.0, "turn-cw": -1.0}
+PATH_STRIDE = 10  # control steps between the CoM samples a trajectory episode keeps (0.2 s)
 
 
 def episode_seed(base: int, cell_index: int, episode: int) -> int:
@@ -122,7 +123,13 @@ class Episode:
             values.update(
                 metrics.turning_metrics(self.yaw0, self.yaw, self.start, path[-1], seconds, TURN_SIGN[self.cell.task])
             )
-        return {"seed": self.seed, "steps": self.steps, "flags": self.flags, "metrics": values, "path": path}
+        out = {"seed": self.seed, "steps": self.steps, "flags": self.flags, "metrics": values}
+        if self.waypoints is not None:  # the trajectory figure draws these, in the start frame
+            c, s = np.cos(-self.yaw0), np.sin(-self.yaw0)
+            frame = np.array([[c, s], [-s, c]])
+            out["path"] = np.round((path[::PATH_STRIDE] - self.start) @ frame, 3).tolist()
+            out["waypoints"] = trajectory.TRAJECTORIES[self.cell.trajectory].tolist()
+        return out
 
 
 def _stack(observations: list[Any]) -> Any:
