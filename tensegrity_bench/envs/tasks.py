@@ -96,7 +96,11 @@ class Tracking(Task):
         """Track from ``start_xy`` to ``target_xy`` (the planner of the trajectory suite moves it)."""
         self.start_xy = np.array(start_xy, dtype=float)
         self.target_xy = np.array(target_xy, dtype=float)
-        self.direction = (self.target_xy - self.start_xy) / np.linalg.norm(self.target_xy - self.start_xy)
+        gap = float(np.linalg.norm(self.target_xy - self.start_xy))
+        if gap > 1e-9:
+            self.direction = (self.target_xy - self.start_xy) / gap
+        elif not hasattr(self, "direction"):  # on the target already: keep the last direction, else +x
+            self.direction = np.array([1.0, 0.0])
         self._start = (float(self.start_xy[0]), float(self.start_xy[1]))
         self._target = (float(self.target_xy[0]), float(self.target_xy[1]))
         self._dir = (float(self.direction[0]), float(self.direction[1]))
