@@ -1,9 +1,9 @@
-"""Run a cell's episodes in lockstep: envs in worker processes, one batched policy call per step.
+"""Run a cell's episodes in lockstep: one batched policy call per primitive per step.
 
-Each worker owns a share of the cell's episodes and steps them together; the main process stacks
-their observations, calls each policy once per step on its batch and scatters the actions. Every
-episode draws only from its own seed, so results do not depend on how episodes are shared out for
-a given worker count. ``workers=0`` runs everything in this process.
+The main process and each worker process own a share of the cell's episodes; every step, the
+workers step theirs while the main process steps its own, then the main process stacks all
+observations, calls each policy once on its batch and scatters the actions. Every episode draws
+only from its own seed. ``workers=0`` runs everything in this process.
 """
 
 from __future__ import annotations
