@@ -75,13 +75,13 @@ def measure(suite_name: str = "nominal", episodes: int = 32, steps: int = 250, w
     suite = replace(suite, cells=tuple(replace(c, episodes=episodes, steps=steps) for c in suite.cells))
     torch.manual_seed(0)
     module = torch.nn.Sequential(torch.nn.Linear(38, 64), torch.nn.Tanh(), torch.nn.Linear(64, 6), torch.nn.Tanh())
-    with tempfile.TemporaryDirectory() as tmp:
-        path = save_policy(module, Path(tmp) / "bench.pt", PolicyMeta("flat", "tracking", 3, "bench", "bench"))
-        policy = Policy(path)
     torch.set_num_threads(1)
     raw = _raw_bound(suite, workers + 1)
     control_steps = sum(c.episodes * c.steps for c in suite.cells)
-    start = time.perf_counter()
-    evaluate(suite, {task: policy for task in suite.tasks()}, workers=workers)
-    elapsed = time.perf_counter() - start
+    with tempfile.TemporaryDirectory() as tmp:  # the workers load the policy file from here
+        path = save_policy(module, Path(tmp) / "bench.pt", PolicyMeta("flat", "tracking", 3, "bench", "bench"))
+        policy = Policy(path)
+        start = time.perf_counter()
+        evaluate(suite, {task: policy for task in suite.tasks()}, workers=workers)
+        elapsed = time.perf_counter() - start
     return EvalThroughput(suite.name, workers, control_steps, control_steps / elapsed, raw)

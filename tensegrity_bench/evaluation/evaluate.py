@@ -58,7 +58,9 @@ def evaluate(
                 policies[task].bind(probe)
             probe.close()
             seeds = [episode_seed(seed, index, k) for k in range(cell.episodes)]
-            episodes = runner.run(cell, seeds, obs_mode, lambda primitive, obs: policies[primitive].act(obs), on_step)
+            needed = {cell.task} | (suite.tasks() if cell.trajectory else set())
+            paths = {task: str(policies[task].path) for task in needed}
+            episodes = runner.run(cell, seeds, obs_mode, paths, on_step)
             values: dict[str, list[float]] = {}
             for ep in episodes:
                 for name, value in ep["metrics"].items():

@@ -1,9 +1,10 @@
 """Run a cell's episodes in lockstep: one batched policy call per primitive per step.
 
-The main process and each worker process own a share of the cell's episodes; every step, the
-workers step theirs while the main process steps its own, then the main process stacks all
-observations, calls each policy once on its batch and scatters the actions. Every episode draws
-only from its own seed. ``workers=0`` runs everything in this process.
+The main process and each worker process own a share of the cell's episodes and step them in
+lockstep, each calling its own copy of the policy files once per step on its batch (one call per
+primitive in use). A cell's episodes always form SHARDS fixed batches, shared out over the
+processes, and every episode draws only from its own seed: a policy sees the same batches with any
+number of workers, so results do not depend on it. ``workers=0`` runs everything in this process.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from tensegrity_bench.evaluation.suites import Cell
 
 TURN_SIGN = {"turn-ccw": 1.0, "turn-cw": -1.0}
 PATH_STRIDE = 10  # control steps between the CoM samples a trajectory episode keeps (0.2 s)
+SHARDS = 2  # a cell's episodes always split into this many lockstep batches, whatever the process count
 
 
 def episode_seed(base: int, cell_index: int, episode: int) -> int:
@@ -139,72 +141,105 @@ def _stack(observations: list[Any]) -> Any:
 
 
 class _Local:
-    """A share of the episodes stepped in this process; also what a worker process runs."""
+    """Runs a share of a cell's episodes in lockstep in this process, with its own policy copies."""
 
     def __init__(self) -> None:
-        self.episodes: list[Episode] = []
+        self._policies: dict[str, Any] = {}
         self._result: Any = None
 
-    def start(self, cell: Cell, seeds: list[int], obs_mode: str) -> list[tuple[Any, str, bool]]:
-        self.episodes = [Episode(cell, s, obs_mode) for s in seeds]
-        return [(ep.reset(), ep.primitive, False) for ep in self.episodes]
+    def _policy(self, path: str) -> Any:
+        if path not in self._policies:
+            from tensegrity_bench.policy import Policy
 
-    def step(self, actions: list[np.ndarray | None]) -> list[tuple[Any, str, bool]]:
-        for ep, action in zip(self.episodes, actions, strict=True):
-            if action is not None and not ep.done:
-                ep.step(action)
-        return [(ep.obs, ep.primitive, ep.done) for ep in self.episodes]
+            self._policies[path] = Policy(path)
+        return self._policies[path]
 
-    def finish(self) -> list[dict[str, Any]]:
-        out = [ep.summary() for ep in self.episodes]
-        for ep in self.episodes:
+    def run(self, cell: Cell, seeds: list[int], obs_mode: str, policy_paths: dict[str, str]) -> list[dict[str, Any]]:
+        """Every episode of ``seeds``; per step, one batched call per primitive in use."""
+        episodes = [Episode(cell, s, obs_mode) for s in seeds]
+        if not episodes:
+            return []
+        policies = {primitive: self._policy(path) for primitive, path in policy_paths.items()}
+        for policy in policies.values():
+            policy.bind(episodes[0].env)
+        for ep in episodes:
+            ep.reset()
+        for _ in range(cell.steps):
+            live = [ep for ep in episodes if not ep.done]
+            if not live:
+                break
+            for primitive in sorted({ep.primitive for ep in live}):
+                group = [ep for ep in live if ep.primitive == primitive]
+                actions = policies[primitive].act(_stack([ep.obs for ep in group]))
+                for ep, action in zip(group, actions, strict=True):
+                    ep.step(action)
+        out = [ep.summary() for ep in episodes]
+        for ep in episodes:
             ep.env.close()
-        self.episodes = []
         return out
 
-    def submit(self, cmd: str, *args: Any) -> None:
-        self._result = getattr(self, cmd)(*args)
+    def run_shards(self, cell: Cell, shards: list[list[int]], obs_mode: str, policy_paths: dict[str, str]) -> list:
+        """:meth:`run` on each shard in turn."""
+        return [summary for shard in shards for summary in self.run(cell, shard, obs_mode, policy_paths)]
+
+    def submit(self, *args: Any) -> None:
+        self._result = self.run_shards(*args)
 
     def collect(self) -> Any:
         return self._result
 
 
 def _serve(conn: Any) -> None:
-    """Worker process loop: a _Local driven over a pipe."""
+    """Worker process loop: runs shares of cells until told to close; errors go back as messages."""
+    import torch
+
+    torch.set_num_threads(1)  # one policy thread per process: the processes already fill the cores
     local = _Local()
     while True:
-        cmd, args = conn.recv()
-        if cmd == "close":
+        args = conn.recv()
+        if args is None:
             conn.close()
             return
-        conn.send(getattr(local, cmd)(*args))
+        try:
+            conn.send(("ok", local.run_shards(*args)))
+        except Exception as err:  # report it to the main process, which raises it there
+            conn.send(("error", (type(err).__name__, str(err))))
 
 
 class _Remote:
-    """A share of the episodes stepped in a worker process."""
+    """A share of the episodes run in a worker process."""
 
     def __init__(self, ctx: Any) -> None:
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_serve, args=(child,), daemon=True)
         self.proc.start()
 
-    def submit(self, cmd: str, *args: Any) -> None:
-        self.conn.send((cmd, args))
+    def submit(self, *args: Any) -> None:
+        self.conn.send(args)
 
     def collect(self) -> Any:
-        return self.conn.recv()
+        status, payload = self.conn.recv()
+        if status == "ok":
+            return payload
+        kind, message = payload
+        if kind == "PolicyError":
+            from tensegrity_bench.policy import PolicyError
+
+            raise PolicyError(message)
+        raise RuntimeError(f"evaluation worker failed: {kind}: {message}")
 
     def close(self) -> None:
         with contextlib.suppress(BrokenPipeError, OSError):
-            self.conn.send(("close", ()))
+            self.conn.send(None)
         self.proc.join(timeout=5)
 
 
 class Runner:
     """Runs cells on this process plus ``workers`` worker processes (0: in this process only).
 
-    The main process steps a share of the episodes itself while the workers step theirs, then
-    makes the batched policy calls: with two cores, one worker keeps both busy.
+    Each process steps its share of a cell's episodes in lockstep and calls its own copy of the
+    policies once per step on its batch; only the cell goes out and the episode summaries come
+    back, so the cores never wait on each other within a cell.
     """
 
     def __init__(self, workers: int) -> None:
@@ -223,34 +258,29 @@ class Runner:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def _all(self, cmd: str, per_part: list[tuple[Any, ...]]) -> list[Any]:
-        for part, args in zip(self._parts, per_part, strict=True):  # remotes first: they run meanwhile
-            part.submit(cmd, *args)
-        return [part.collect() for part in self._parts]
-
     def run(
         self,
         cell: Cell,
         seeds: list[int],
         obs_mode: str,
-        act: Callable[[str, Any], np.ndarray],
+        policy_paths: dict[str, str],
         on_step: Callable[[int], None] | None = None,
     ) -> list[dict[str, Any]]:
-        """Run one episode per seed; ``act(primitive, batch_obs)`` returns the batch's actions."""
+        """Run one episode per seed with the policy files ``policy_paths`` (primitive -> path)."""
         n = len(self._parts)
-        states = self._all("start", [(cell, seeds[k::n], obs_mode) for k in range(n)])
-        for _ in range(cell.steps):
-            live = [(w, i, s) for w, ws in enumerate(states) for i, s in enumerate(ws) if not s[2]]
-            if not live:
-                break
-            actions: list[list[np.ndarray | None]] = [[None] * len(ws) for ws in states]
-            for primitive in sorted({s[1] for _, _, s in live}):
-                group = [(w, i, s) for w, i, s in live if s[1] == primitive]
-                batch = act(primitive, _stack([s[0] for _, _, s in group]))
-                for (w, i, _), a in zip(group, batch, strict=True):
-                    actions[w][i] = a
-            states = self._all("step", [(a,) for a in actions])
-            if on_step is not None:
-                on_step(len(live))
-        by_seed = {r["seed"]: r for share in self._all("finish", [()] * n) for r in share}
+        shards = [seeds[k::SHARDS] for k in range(SHARDS)]
+        for k, part in enumerate(self._parts):  # remotes first: they run while this process runs its share
+            part.submit(cell, shards[k::n], obs_mode, policy_paths)
+        results = []
+        for part in self._parts:
+            try:
+                results.append(part.collect())
+            except Exception:
+                for other in self._parts[self._parts.index(part) + 1 :]:  # drain, so the next cell starts clean
+                    with contextlib.suppress(Exception):
+                        other.collect()
+                raise
+        if on_step is not None:
+            on_step(cell.episodes * cell.steps)
+        by_seed = {r["seed"]: r for share in results for r in share}
         return [by_seed[s] for s in seeds]
