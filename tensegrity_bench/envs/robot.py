@@ -11,6 +11,8 @@ earlier, at no extra cost.
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 
 import mujoco
@@ -27,6 +29,12 @@ INSTABILITY_WARNINGS = (
 )
 
 
+@functools.lru_cache(maxsize=16)
+def _compiled(xml: str) -> mujoco.MjModel:
+    """Compile each MJCF once per process (10 ms); robots take copies (0.3 ms)."""
+    return mujoco.MjModel.from_xml_string(xml)
+
+
 class Robot:
     """A MuJoCo model of an N-bar prism with vectorised accessors for its end caps."""
 
@@ -34,7 +42,7 @@ class Robot:
         self.morph = morph
         self.spec = morph.spec
         self.bars = morph.spec.bars
-        self.model = mujoco.MjModel.from_xml_string(morph.xml)
+        self.model = copy.copy(_compiled(morph.xml))  # each robot owns its model: perturbations edit it
         self.data = mujoco.MjData(self.model)
         self.n_caps = 2 * self.bars
         self.n_act = self.model.nu
