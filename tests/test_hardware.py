@@ -272,3 +272,27 @@ def test_dry_run_sends_nothing_but_logs_frames(tmp_path: Path) -> None:
     assert len(motors.take_log()[0]) == 12
     tx.shutdown()
     rx.shutdown()
+
+
+def test_a_bus_that_cannot_open_is_one_error_line(tmp_path: Path, monkeypatch, capsys) -> None:
+    config = _bad(tmp_path, 'channel = "can0"', 'channel = "tbench-missing0"')
+    out = tmp_path / "res.json"
+    code = run_cli(
+        [
+            "hw",
+            "eval",
+            str(_policy(tmp_path)),
+            "--config",
+            str(config),
+            "--duration",
+            "1",
+            "--out",
+            str(out),
+            "--log",
+            str(tmp_path / "log.jsonl"),
+        ],
+        monkeypatch,
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("error: cannot open CAN bus socketcan:tbench-missing0") and err.count("\n") == 1
+    assert not out.exists() and not (tmp_path / "log.jsonl").exists()

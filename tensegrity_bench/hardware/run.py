@@ -16,6 +16,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import can
 import numpy as np
 
 from tensegrity_bench import __version__
@@ -28,6 +29,11 @@ from tensegrity_bench.morphology import load_morphology
 from tensegrity_bench.policy import Policy
 
 HARDWARE_SUITE_VERSION = 1
+
+
+def _first_line(err: Exception) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
 
 
 def free_udp_port() -> int:
@@ -78,8 +84,20 @@ def hw_eval(
         config = replace(config, interface="virtual", mocap_source="udp")
         channel, port = f"tbench-twin-{os.getpid()}-{id(stop)}", free_udp_port()
         twin_obj = DigitalTwin(config, channel=channel, mocap_port=port)
-    bus = None if dry_run and not twin else open_bus(config, channel)
-    mocap: MocapSource = CsvMocap(Path(config.mocap_path)) if config.mocap_source == "csv" else UdpMocap(port)
+    try:
+        bus = None if dry_run and not twin else open_bus(config, channel)
+    except (can.CanError, OSError, ValueError) as err:
+        if twin_obj is not None:
+            twin_obj.stop()
+        raise RuntimeError(f"cannot open CAN bus {config.interface}:{config.channel} ({_first_line(err)})") from None
+    try:
+        mocap: MocapSource = CsvMocap(Path(config.mocap_path)) if config.mocap_source == "csv" else UdpMocap(port)
+    except OSError as err:
+        if bus is not None:
+            bus.shutdown()
+        if twin_obj is not None:
+            twin_obj.stop()
+        raise RuntimeError(f"cannot open the MoCap source ({_first_line(err)})") from None
     log = open_log(log_path or Path(config.log))
     motors = MotorBus(config, bus, actuators, dry_run=dry_run)
     env = HardwareEnv(config, motors, mocap, task=task, obs_mode=policy.meta.obs_mode, log=log)
