@@ -24,6 +24,7 @@ from gymnasium import spaces
 from tensegrity_bench.envs.tasks import TASK_DIM, control_cost, make_task
 from tensegrity_bench.envs.tensegrity_env import EDGE_DIM, NODE_DIM
 from tensegrity_bench.generator.graph import EDGE_TYPES, edge_arrays
+from tensegrity_bench.generator.pose import yaw_of
 from tensegrity_bench.hardware.bus import MotorBus
 from tensegrity_bench.hardware.config import RobotConfig
 from tensegrity_bench.hardware.mocap import MocapSource
@@ -102,10 +103,6 @@ class HardwareEnv(gym.Env):
             "edges": np.concatenate([dist, self._onehot], axis=1).astype(np.float32),
         }
 
-    def _yaw(self, caps: np.ndarray) -> float:
-        lat = caps[1::2].mean(axis=0) - caps[0::2].mean(axis=0)
-        return math.atan2(-lat[0], lat[1])
-
     # --- gymnasium API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed)
@@ -123,7 +120,7 @@ class HardwareEnv(gym.Env):
             )
         caps, _ = got
         self.prev_caps, self.vel = caps, np.zeros_like(caps)
-        self.yaw = self._yaw(caps)
+        self.yaw = yaw_of(caps)
         self.com = caps.mean(axis=0)[:2]
         self.task.reset(self.np_random, self.com, self.yaw, options or {})
         self.next_tick = time.monotonic() + self.dt
@@ -166,7 +163,7 @@ class HardwareEnv(gym.Env):
             step_dt = max(tick - getattr(self, "_last_tick", tick - self.dt), 1e-3)
             self.vel = VELOCITY_SMOOTHING * self.vel + (1 - VELOCITY_SMOOTHING) * (caps - self.prev_caps) / step_dt
             self.prev_caps = caps
-            com, yaw_raw = caps.mean(axis=0)[:2], self._yaw(caps)
+            com, yaw_raw = caps.mean(axis=0)[:2], yaw_of(caps)
             yaw = self.yaw + math.remainder(yaw_raw - self.yaw, math.tau)
             r_task = self.task.reward_task(self.com, com, self.yaw, yaw)
             r_ctrl = control_cost(commanded, self.nominal)
