@@ -3,20 +3,26 @@
 # skips finished runs (runs/NAME/policy.pt exists), resumes killed ones from their checkpoint and
 # starts the rest; each finished run's config, curve and policy are copied to baselines/runs/NAME/.
 # Budget: 100k env steps per run (see results/README.md for why), seed 0 first.
+# An optional argument is a shell pattern on run names: `bash baselines/reference.sh 'm-sac-*'` runs only
+# those (the rest are skipped, not deleted).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 TBENCH=${TBENCH:-.venv/bin/tbench}
 STEPS=${STEPS:-100000}
+THREADS=${THREADS:-2}  # torch threads of new runs (a resumed run keeps its own)
+ONLY=${1:-*}
 
 run() {  # run NAME ARGS...
   local name=$1; shift
   local dir=runs/$name
+  # shellcheck disable=SC2053  # $ONLY is a pattern on purpose
+  [[ $name == $ONLY ]] || return 0
   if [ -f "$dir/policy.pt" ]; then
     echo "done:    $name"
   elif [ -f "$dir/checkpoint/state.pt" ]; then
     echo "resume:  $name"; "$TBENCH" train --resume "$dir"
   else
-    rm -rf "$dir"; echo "start:   $name"; "$TBENCH" train "$@" --steps "$STEPS" --out "$dir"
+    rm -rf "$dir"; echo "start:   $name"; "$TBENCH" train "$@" --steps "$STEPS" --threads "$THREADS" --out "$dir"
   fi
   mkdir -p "baselines/runs/$name"
   cp "$dir/config.json" "$dir/curve.csv" "$dir/policy.pt" "baselines/runs/$name/"

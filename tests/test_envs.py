@@ -126,6 +126,34 @@ def test_graph_contract_is_the_same_for_every_bar_count() -> None:
         env.close()
 
 
+@pytest.mark.parametrize("bars", [3, 5])
+def test_graph_edges_are_the_cap_to_cap_distances_and_nodes_the_caps(bars: int) -> None:
+    """The env reads cable distances from MuJoCo's tendon lengths; they must equal the geometry."""
+    env = gym.make("tbench/Tracking-v0", bars=bars, obs_mode="graph")
+    env.reset(seed=1)
+    u = env.unwrapped
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        obs, *_ = env.step(rng.uniform(-1, 1, 2 * bars).astype(np.float32))
+    caps = u.robot.caps()
+    src, dst = u.edge_index
+    distance = np.linalg.norm(caps[dst] - caps[src], axis=1)
+    np.testing.assert_allclose(obs["edges"][:, 0], distance, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(obs["nodes"][:, :3], caps - caps.mean(axis=0), atol=1e-6)
+    np.testing.assert_allclose(obs["nodes"][:, 3:6], u.robot.cap_velocities(), rtol=1e-6, atol=1e-6)
+    env.close()
+
+
+def test_noisy_caps_give_noisy_edge_distances() -> None:
+    env = gym.make("tbench/Tracking-v0", bars=3, obs_mode="graph", perturbations=[("obs_noise", 0.05)])
+    obs, _ = env.reset(seed=0)
+    u = env.unwrapped
+    rods = u.edge_type == 0
+    true = np.linalg.norm(np.diff(u.robot.caps()[u.edge_index.T], axis=1)[:, 0], axis=1)
+    assert np.abs(obs["edges"][rods, 0] - true[rods]).max() > 1e-3  # a rod's observed length moves with the noise
+    env.close()
+
+
 def test_unmodified_sb3_sac_trains_on_tracking() -> None:
     from stable_baselines3 import SAC
 

@@ -1,13 +1,18 @@
 """Env overhead benchmark: TensegrityEnv.step against bare ``mujoco.mj_step`` on the same model.
 
-Both sides run the same number of control steps with the same 20 physics substeps and the same
-pre-drawn actions, in the same process, alternating rounds so that machine drift hits both; the
-figure that matters is the ratio. Both are single-threaded and CPU-bound, so they are timed in
-process CPU time: on a shared virtual machine, wall time also counts the time other guests took.
+Both sides follow the *same trajectory*: after each reset the raw side steps an exact copy of the
+env's ``MjData`` with the same length commands and the same 20 physics substeps, so contacts and
+solver work are identical (checked: the final states are bit-equal). They run in lockstep blocks
+of a few control steps, alternating which side goes first, so that machine drift and cache state
+hit both alike; the ratio of the summed times is the figure. Both are single-threaded and
+CPU-bound, so they are timed in process CPU time: on a shared virtual machine, wall time also
+counts the time other guests took.
 """
 
 from __future__ import annotations
 
+import copy
+import statistics
 import time
 from dataclasses import dataclass
 
@@ -15,16 +20,19 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+BLOCK = 10  # control steps per timed block (~4 ms of physics at 3 bars)
+
 
 @dataclass(frozen=True)
 class EnvOverhead:
-    """Best-of-rounds throughput of both sides, control steps per second."""
+    """Throughput of both sides over the same trajectories, control steps per second."""
 
     env_id: str
     bars: int
     obs_mode: str
     raw_steps_per_s: float
     env_steps_per_s: float
+    same_trajectory: bool
 
     @property
     def overhead(self) -> float:
@@ -33,28 +41,41 @@ class EnvOverhead:
 
 
 def measure(
-    env_id: str = "tbench/Tracking-v0", bars: int = 3, obs_mode: str = "flat", steps: int = 2000, rounds: int = 3
+    env_id: str = "tbench/Tracking-v0", bars: int = 3, obs_mode: str = "flat", steps: int = 500, rounds: int = 9
 ) -> EnvOverhead:
-    """Time ``steps`` control steps per side, ``rounds`` times alternating; keep each side's best."""
+    """``rounds`` episodes of ``steps`` control steps per side in lockstep blocks; the median round counts.
+
+    The env is TensegrityEnv itself, without the wrappers ``gymnasium.make`` adds (time limit, order
+    enforcement, checker): those are Gymnasium's code, a few microseconds a step.
+    """
     env = gym.make(env_id, bars=bars, obs_mode=obs_mode, max_episode_steps=steps + 1).unwrapped
     robot = env.robot
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, size=(steps, robot.n_act)).astype(np.float32)
     lengths = np.stack([robot.command_lengths(a) for a in actions])
-    model, data, substeps = robot.model, mujoco.MjData(robot.model), robot.substeps
-    best_raw = best_env = 0.0
-    for _ in range(rounds):
-        env.reset(seed=0)
-        data.qpos[:], data.qvel[:], data.act[:] = robot.data.qpos, robot.data.qvel, robot.data.act
-        start = time.process_time()
-        for k in range(steps):
-            data.ctrl[:] = lengths[k]
-            mujoco.mj_step(model, data, substeps)
-        best_raw = max(best_raw, steps / (time.process_time() - start))
-        env.reset(seed=0)
-        start = time.process_time()
-        for k in range(steps):
-            env.step(actions[k])
-        best_env = max(best_env, steps / (time.process_time() - start))
+    model, substeps = robot.model, robot.substeps
+    clock = time.process_time_ns
+    ratios, raw_rates, same = [], [], True
+    for r in range(rounds):
+        env.reset(seed=r)
+        data = copy.copy(robot.data)  # the env's exact state, warm start included
+        t_raw = t_env = 0
+        for start in range(0, steps, BLOCK):
+            block = range(start, min(start + BLOCK, steps))
+            for side in (0, 1) if (start // BLOCK) % 2 == 0 else (1, 0):
+                t0 = clock()
+                if side == 0:
+                    for k in block:
+                        data.ctrl[:] = lengths[k]
+                        mujoco.mj_step(model, data, substeps)
+                    t_raw += clock() - t0
+                else:
+                    for k in block:
+                        env.step(actions[k])
+                    t_env += clock() - t0
+        same = same and np.array_equal(data.qpos, robot.data.qpos)
+        ratios.append(t_env / t_raw)
+        raw_rates.append(steps / (t_raw * 1e-9))
     env.close()
-    return EnvOverhead(env_id, bars, obs_mode, best_raw, best_env)
+    raw = statistics.median(raw_rates)
+    return EnvOverhead(env_id, bars, obs_mode, raw, raw / statistics.median(ratios), same)

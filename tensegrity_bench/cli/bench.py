@@ -17,11 +17,11 @@ from tensegrity_bench.envs import ENV_IDS
 def bench_env(
     bars: Annotated[list[int] | None, typer.Option("--bars", help="Bar counts to measure; repeatable.")] = None,
     env_id: Annotated[str, typer.Option("--env", help="Env id.")] = "tbench/Tracking-v0",
-    steps: Annotated[int, typer.Option(help="Control steps per side and round.")] = 500,
-    rounds: Annotated[int, typer.Option(help="Alternating rounds; the best of each side is kept.")] = 9,
+    steps: Annotated[int, typer.Option(help="Control steps per side and round (one episode).")] = 500,
+    rounds: Annotated[int, typer.Option(help="Rounds (episodes, lockstep blocks); the median round counts.")] = 9,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
 ) -> None:
-    """Measure the env's overhead over raw mujoco.mj_step (same model, 20 substeps, same actions)."""
+    """Measure the env's overhead over raw mujoco.mj_step (same model, 20 substeps, same trajectory)."""
     if env_id not in ENV_IDS:
         raise UserError(f"--env must be one of {', '.join(ENV_IDS)}, got {env_id!r}")
     if steps < 1 or rounds < 1:
@@ -30,8 +30,8 @@ def bench_env(
     if as_json:
         typer.echo(json.dumps([{**r.__dict__, "overhead": r.overhead} for r in results]))
         return
-    table = Table(title=f"{env_id}: control steps/s (20 x 1 ms physics), best of {rounds} x {steps}")
-    for col in ("bars", "obs", "raw mj_step", "env.step", "overhead"):
+    table = Table(title=f"{env_id}: control steps/s (20 x 1 ms physics), median of {rounds} x {steps}, goal <= 10 %")
+    for col in ("bars", "obs", "raw mj_step", "env.step", "overhead", "same trajectory"):
         table.add_column(col, justify="right")
     for r in results:
         table.add_row(
@@ -40,6 +40,7 @@ def bench_env(
             f"{r.raw_steps_per_s:,.0f}",
             f"{r.env_steps_per_s:,.0f}",
             f"{100 * r.overhead:+.1f} %",
+            "yes" if r.same_trajectory else "NO",
         )
     Console().print(table)
 

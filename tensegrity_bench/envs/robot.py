@@ -47,8 +47,12 @@ class Robot:
         self.n_caps = 2 * self.bars
         self.n_act = self.model.nu
         self.cap_sites = np.array([self.model.site(f"cap_{k}").id for k in range(self.n_caps)])
+        first = int(self.cap_sites[0])
+        contiguous = np.array_equal(self.cap_sites, np.arange(first, first + self.n_caps))
+        # A slice of site_xpos is a live view (no copy); generated models keep the cap sites in order.
+        self._cap_index: slice | np.ndarray = slice(first, first + self.n_caps) if contiguous else self.cap_sites
         vel_adr = [self.model.sensor_adr[self.model.sensor(f"cap_{k}_vel").id] for k in range(self.n_caps)]
-        self._vel_slice = slice(vel_adr[0], vel_adr[0] + 3 * self.n_caps)
+        self.vel_slice = slice(vel_adr[0], vel_adr[0] + 3 * self.n_caps)  # cap velocities in sensordata
         if vel_adr != list(range(vel_adr[0], vel_adr[0] + 3 * self.n_caps, 3)):
             raise ValueError("cap velocity sensors must be contiguous and in cap order")
         self.rest_keys = [
@@ -75,12 +79,12 @@ class Robot:
 
     # --- state -------------------------------------------------------------------------------
     def caps(self) -> np.ndarray:
-        """(2N, 3) end-cap positions, m (world)."""
-        return self.data.site_xpos[self.cap_sites]
+        """(2N, 3) end-cap positions, m (world): a live view of MuJoCo's state; copy it to keep it."""
+        return self.data.site_xpos[self._cap_index]
 
     def cap_velocities(self) -> np.ndarray:
         """(2N, 3) end-cap linear velocities, m/s (world), from the ``cap_k_vel`` sensors."""
-        return self.data.sensordata[self._vel_slice].reshape(self.n_caps, 3)
+        return self.data.sensordata[self.vel_slice].reshape(self.n_caps, 3)
 
     def centroid_and_lateral(self, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Centroid of the end caps and the (unnormalised) lateral axis, left to right polygon."""
@@ -99,20 +103,21 @@ class Robot:
     def failure(self, max_speed: float) -> str | None:
         """Why the simulation can no longer be trusted, or None.
 
-        MuJoCo resets the state itself when it diverges (and counts a warning); a NaN or a joint
-        speed above ``max_speed`` (m/s or rad/s) is a blow-up it did not catch.
+        MuJoCo resets the state itself when it diverges (and counts a warning); a NaN, or a joint
+        velocity vector longer than ``max_speed`` (m/s and rad/s), is a blow-up it did not catch.
         """
-        if self._warnings[self._instability].any():
+        if np.count_nonzero(self._warnings[self._instability]):
             return "non-finite state"
-        speed = float(np.abs(self.data.qvel).max())
-        if not speed <= max_speed:
-            return "non-finite state" if math.isnan(speed) else "blow-up"
+        qvel = self.data.qvel
+        speed_sq = float(np.dot(qvel, qvel))  # one call, NaN-propagating: this runs every control step
+        if not speed_sq <= max_speed * max_speed:
+            return "non-finite state" if math.isnan(speed_sq) else "blow-up"
         return None
 
     # --- actions -----------------------------------------------------------------------------
     def command_lengths(self, action: np.ndarray) -> np.ndarray:
         """Map actions in [-1, 1] linearly onto [length_min, length_max] (m), clipping outside values."""
-        return self._mid + self._half_span * np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        return self._mid + self._half_span * np.minimum(np.maximum(action, -1.0), 1.0)  # NaN stays NaN
 
     def action_for_lengths(self, lengths: np.ndarray) -> np.ndarray:
         """The action in [-1, 1] that commands ``lengths`` (m): the inverse of command_lengths."""

@@ -76,7 +76,7 @@ def make_task(name: str) -> Task:
 def control_cost(lengths: np.ndarray, nominal: np.ndarray) -> float:
     """lambda_c * sum_i (a_i - l0_i)^2 with lengths in m."""
     diff = lengths - nominal
-    return LAMBDA_C * float(diff @ diff)
+    return LAMBDA_C * float(np.dot(diff, diff))
 
 
 @register_task("tracking")
@@ -116,9 +116,11 @@ class Tracking(Task):
         return LAMBDA_1 * along * math.exp(-(lateral**2) / (2 * SIGMA_TR**2)) - LAMBDA_2 * to_target
 
     def task_vector(self, com_xy: np.ndarray) -> np.ndarray:
-        vec = self.target_xy - com_xy
-        dist = math.hypot(vec[0], vec[1])
-        return vec / dist if dist > TRACK_UNIT_BEYOND else vec
+        x, y = com_xy.tolist()  # scalar arithmetic: it runs every step
+        dx, dy = self._target[0] - x, self._target[1] - y
+        dist = math.hypot(dx, dy)
+        scale = 1.0 / dist if dist > TRACK_UNIT_BEYOND else 1.0
+        return np.array((dx * scale, dy * scale))
 
     def reward_task(self, com_before: np.ndarray, com_after: np.ndarray, yaw_before: float, yaw_after: float) -> float:
         return self.potential(com_after) - self.potential(com_before)

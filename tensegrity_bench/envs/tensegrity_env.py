@@ -34,7 +34,7 @@ from tensegrity_bench.envs.robot import Robot
 from tensegrity_bench.envs.tasks import TASK_DIM, Task, control_cost, make_task
 from tensegrity_bench.generator.graph import EDGE_TYPES, edge_arrays
 from tensegrity_bench.morphology import load_morphology
-from tensegrity_bench.perturbations import parse_perturbations
+from tensegrity_bench.perturbations import Perturbation, parse_perturbations
 
 EPISODE_STEPS = 500  # 10 s at 50 Hz (our choice; the paper does not state its episode length)
 RESET_SETTLE_STEPS = 5  # control steps at nominal commands after placing the robot
@@ -91,35 +91,56 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         self._com = np.zeros(2)
         self._n3 = 3 * n_caps
         self._flat_buf = np.zeros(6 * n_caps + TASK_DIM, dtype=np.float32)
+        self._rel_view = self._flat_buf[: self._n3].reshape(n_caps, 3)
         self._member_src, self._member_dst = self.edge_index[0, 0::2], self.edge_index[1, 0::2]
         if not np.array_equal(self.edge_index[:, 1::2], self.edge_index[::-1, 0::2]):
             raise ValueError("graph edges must come in (a -> b, b -> a) pairs")
         self._edge_buf = np.concatenate([np.zeros((len(self.edge_type), 1), np.float32), self._edge_onehot], axis=1)
+        # Edge distances without touching the caps: a cable's is its MuJoCo tendon length (same two
+        # sites), a rod's is constant. Only perturbations that move the observed caps need the geometry.
+        members = self.morphology.graph["edges"][0::2]
+        model = self.robot.model
+        self._member_distance = np.zeros(len(members))
+        for k, edge in enumerate(members):
+            if "tendon" not in edge:
+                a, b = (model.site(f"cap_{n}") for n in (edge["src"], edge["dst"]))
+                if a.bodyid != b.bodyid:
+                    raise ValueError(f"rod edge {edge['id']} joins caps on different bodies")
+                self._member_distance[k] = np.linalg.norm(model.site_pos[a.id] - model.site_pos[b.id])
+        self._cable_members = np.array([k for k, e in enumerate(members) if "tendon" in e])
+        self._cable_tendons = np.array([model.tendon(members[k]["tendon"]).id for k in self._cable_members])
+        self._observed_caps_move = any(
+            type(p).observe_caps is not Perturbation.observe_caps for p in self.perturbations
+        )
 
     # --- observation -------------------------------------------------------------------------
     def _observe(self, caps: np.ndarray, com_xy: np.ndarray, centroid: np.ndarray | None = None) -> Any:
         """Observation from the end caps; ``centroid`` may be passed in when the caps are the true ones."""
-        if self.perturbations:
+        if self._observed_caps_move:
             for pert in self.perturbations:
                 caps = pert.observe_caps(caps, self.np_random)
             centroid = None
         if centroid is None:
             centroid, _ = self.robot.centroid_and_lateral(caps)
-        rel = caps - centroid
-        vel = self.robot.cap_velocities()
         task = self.task.task_vector(com_xy)
-        if self.obs_mode == "flat":
+        if self.obs_mode == "flat":  # written in place into one buffer, returned as a copy
             out = self._flat_buf
-            out[: self._n3] = rel.ravel()
-            out[self._n3 : 2 * self._n3] = vel.ravel()
+            np.subtract(caps, centroid, out=self._rel_view)
+            out[self._n3 : 2 * self._n3] = self.robot.data.sensordata[self.robot.vel_slice]
             out[2 * self._n3 :] = task
             return out.copy()
         nodes = np.empty((self.robot.n_caps, NODE_DIM), dtype=np.float32)
-        nodes[:, :3], nodes[:, 3:6], nodes[:, 6:] = rel, vel, task
+        np.subtract(caps, centroid, out=nodes[:, :3])
+        nodes[:, 3:6], nodes[:, 6:] = self.robot.cap_velocities(), task
         # Edges come in (a -> b, b -> a) pairs: one distance per member, written to both.
+        if self._observed_caps_move:
+            diff = caps[self._member_dst] - caps[self._member_src]
+            distance = np.sqrt((diff * diff).sum(axis=1))
+        else:
+            distance = self._member_distance
+            distance[self._cable_members] = self.robot.data.ten_length[self._cable_tendons]
         edges = self._edge_buf.copy()
-        diff = caps[self._member_dst] - caps[self._member_src]
-        edges[0::2, 0] = edges[1::2, 0] = np.sqrt((diff * diff).sum(axis=1))
+        edges[0::2, 0] = edges[1::2, 0] = distance
         return {"nodes": nodes, "edges": edges}
 
     def _zero_obs(self) -> Any:
@@ -151,9 +172,9 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
             pert.before_step(self, self._t)
         self.robot.step(self._actuate(lengths))
         self._t += self.robot.control_dt
-        info: dict[str, Any] = {"cmd_length": lengths, "start_xy": self.task.start_xy.copy(), **self.task.info()}
         failure = self.robot.failure(BLOW_UP_SPEED)
         if failure is not None:
+            info = {"cmd_length": lengths, "start_xy": self.task.start_xy.copy(), **self.task.info()}
             info.update(failure=failure, com_xy=com_before.copy(), yaw=yaw_before, reward_task=0.0, reward_ctrl=0.0)
             return self._zero_obs(), 0.0, True, False, info
         caps = self.robot.caps()
@@ -164,6 +185,7 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         self._com = com_after
         r_task = self.task.reward_task(com_before, com_after, yaw_before, self._yaw)
         r_ctrl = control_cost(lengths, self.robot.nominal_length)
+        info = {"cmd_length": lengths, "start_xy": self.task.start_xy.copy(), **self.task.info()}
         info.update(com_xy=com_after.copy(), yaw=self._yaw, reward_task=r_task, reward_ctrl=r_ctrl)
         return self._observe(caps, com_after, centroid), r_task - r_ctrl, False, False, info
 
