@@ -77,6 +77,13 @@ def sha256_of(path: Path) -> str:
     return digest.hexdigest()
 
 
+def _tensor(x: Any) -> torch.Tensor:
+    """A float32 tensor sharing memory with ``x`` where it already is a float32 array."""
+    if isinstance(x, np.ndarray) and x.dtype == np.float32:
+        return torch.from_numpy(x)
+    return torch.as_tensor(x, dtype=torch.float32)
+
+
 class Policy:
     """A loaded, checked policy file; ``act`` maps a batch of env observations to actions."""
 
@@ -93,6 +100,8 @@ class Policy:
             raise PolicyError(f"{self.path} has no tbench.json extra file (see `tensegrity_bench.policy`)")
         self.meta = PolicyMeta.from_json(extra[META_FILE], str(self.path))
         self.module.eval()
+        for param in self.module.parameters():  # no autograd graph is ever recorded: no no_grad() per call
+            param.requires_grad_(False)
         self.sha256 = sha256_of(self.path)
         self._graph: tuple[torch.Tensor, torch.Tensor] | None = None
 
@@ -109,7 +118,6 @@ class Policy:
         self._graph = (torch.as_tensor(base.edge_index), torch.as_tensor(base.active_edges))
         self._n_act = int(base.action_space.shape[0])
 
-    @torch.no_grad()
     def act(self, obs: Any) -> np.ndarray:
         """Actions [B, A] for a batch of observations (flat [B, D] or graph dict of [B, ...]).
 
@@ -121,26 +129,25 @@ class Policy:
             raise PolicyError("call bind(env) before act()")
         try:
             if self.meta.obs_mode == "flat":
-                out = self.module(torch.as_tensor(obs, dtype=torch.float32))
+                out = self.module(_tensor(obs))
             else:
-                nodes = torch.as_tensor(obs["nodes"], dtype=torch.float32)
-                edges = torch.as_tensor(obs["edges"], dtype=torch.float32)
-                out = self.module(nodes, edges, *self._graph)
+                out = self.module(_tensor(obs["nodes"]), _tensor(obs["edges"]), *self._graph)
         except Exception as err:
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             raise PolicyError(f"{self.path.name} failed on the env's observation: {first}") from None
-        actions = out.detach().cpu().numpy()
+        actions = np.asarray(out.detach().cpu().numpy(), dtype=np.float32)
         batch = len(obs) if self.meta.obs_mode == "flat" else len(obs["nodes"])
         if actions.shape != (batch, self._n_act):
             raise PolicyError(
                 f"{self.path.name} returned actions of shape {actions.shape}, expected ({batch}, {self._n_act})"
             )
-        finite = np.isfinite(actions)
-        if np.any(np.abs(actions[finite]) > 1.0 + 1e-6):
-            raise PolicyError(
-                f"{self.path.name} returned actions outside [-1, 1] (max |a| = {np.abs(actions[finite]).max():.3g})"
-            )
-        return actions.astype(np.float32)
+        if not (np.abs(actions) <= 1.0 + 1e-6).all():  # one pass when all is well; NaN lands here too
+            finite = np.isfinite(actions)
+            if np.any(np.abs(actions[finite]) > 1.0 + 1e-6):
+                raise PolicyError(
+                    f"{self.path.name} returned actions outside [-1, 1] (max |a| = {np.abs(actions[finite]).max():.3g})"
+                )
+        return actions
 
 
 def save_policy(
