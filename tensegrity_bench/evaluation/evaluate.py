@@ -16,7 +16,7 @@ import numpy as np
 from tensegrity_bench import __version__
 from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
 from tensegrity_bench.evaluation.metrics import aggregate
-from tensegrity_bench.evaluation.runner import Runner, episode_seed
+from tensegrity_bench.evaluation.runner import CellJob, Runner, episode_seed
 from tensegrity_bench.evaluation.suites import Suite
 from tensegrity_bench.policy import Policy, PolicyError
 
@@ -50,17 +50,20 @@ def evaluate(
     obs_mode = obs_modes.pop()
     workers = max((os.cpu_count() or 1) - 1, 0) if workers is None else workers
 
+    jobs = []
+    for index, cell in enumerate(suite.cells):  # every cell's env must fit its policies before anything runs
+        needed = {cell.task} | (suite.tasks() if cell.trajectory else set())
+        probe = TensegrityEnv(task=cell.task, bars=cell.bars, obs_mode=obs_mode)
+        for task in needed:
+            policies[task].bind(probe)
+        probe.close()
+        seeds = [episode_seed(seed, index, k) for k in range(cell.episodes)]
+        jobs.append(CellJob(cell, seeds, obs_mode, {task: str(policies[task].path) for task in needed}))
+
     cells = []
     with Runner(workers) as runner:
-        for index, cell in enumerate(suite.cells):
-            probe = TensegrityEnv(task=cell.task, bars=cell.bars, obs_mode=obs_mode)
-            for task in {cell.task} | (suite.tasks() if cell.trajectory else set()):
-                policies[task].bind(probe)
-            probe.close()
-            seeds = [episode_seed(seed, index, k) for k in range(cell.episodes)]
-            needed = {cell.task} | (suite.tasks() if cell.trajectory else set())
-            paths = {task: str(policies[task].path) for task in needed}
-            episodes = runner.run(cell, seeds, obs_mode, paths, on_step)
+        for index, (job, episodes) in enumerate(zip(jobs, runner.run_all(jobs, on_step), strict=True)):
+            cell = job.cell
             values: dict[str, list[float]] = {}
             for ep in episodes:
                 for name, value in ep["metrics"].items():

@@ -1,18 +1,21 @@
 """Run a cell's episodes in lockstep: one batched policy call per primitive per step.
 
-The main process and each worker process own a share of the cell's episodes and step them in
-lockstep, each calling its own copy of the policy files once per step on its batch (one call per
-primitive in use). A cell's episodes always form SHARDS fixed batches, shared out over the
-processes, and every episode draws only from its own seed: a policy sees the same batches with any
-number of workers, so results do not depend on it. ``workers=0`` runs everything in this process.
+A cell's episodes always form SHARDS fixed batches (every episode draws only from its own seed),
+so a policy sees the same batches with any number of workers and results do not depend on it.
+The batches of all cells form one queue: the main process and each worker process take the next
+batch whenever they are free, step it in lockstep with their own copy of the policy files, and
+send back only the episode summaries. No process waits for another between cells, and the main
+process works while the workers are still starting. ``workers=0`` runs everything in this process.
 """
 
 from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from multiprocessing.connection import wait
 from typing import Any
 
 import numpy as np
@@ -141,11 +144,10 @@ def _stack(observations: list[Any]) -> Any:
 
 
 class _Local:
-    """Runs a share of a cell's episodes in lockstep in this process, with its own policy copies."""
+    """Runs batches of episodes in lockstep in this process, with its own policy copies."""
 
     def __init__(self) -> None:
         self._policies: dict[str, Any] = {}
-        self._result: Any = None
 
     def _policy(self, path: str) -> Any:
         if path not in self._policies:
@@ -178,16 +180,6 @@ class _Local:
             ep.env.close()
         return out
 
-    def run_shards(self, cell: Cell, shards: list[list[int]], obs_mode: str, policy_paths: dict[str, str]) -> list:
-        """:meth:`run` on each shard in turn."""
-        return [summary for shard in shards for summary in self.run(cell, shard, obs_mode, policy_paths)]
-
-    def submit(self, *args: Any) -> None:
-        self._result = self.run_shards(*args)
-
-    def collect(self) -> Any:
-        return self._result
-
 
 def _serve(conn: Any) -> None:
     """Worker process loop: runs shares of cells until told to close; errors go back as messages."""
@@ -201,7 +193,7 @@ def _serve(conn: Any) -> None:
             conn.close()
             return
         try:
-            conn.send(("ok", local.run_shards(*args)))
+            conn.send(("ok", local.run(*args)))
         except Exception as err:  # report it to the main process, which raises it there
             conn.send(("error", (type(err).__name__, str(err))))
 
@@ -218,7 +210,10 @@ class _Remote:
         self.conn.send(args)
 
     def collect(self) -> Any:
-        status, payload = self.conn.recv()
+        try:
+            status, payload = self.conn.recv()
+        except (EOFError, OSError):
+            raise RuntimeError(f"evaluation worker died (exit code {self.proc.exitcode})") from None
         if status == "ok":
             return payload
         kind, message = payload
@@ -234,23 +229,31 @@ class _Remote:
         self.proc.join(timeout=5)
 
 
-class Runner:
-    """Runs cells on this process plus ``workers`` worker processes (0: in this process only).
+@dataclass(frozen=True)
+class CellJob:
+    """What the runner needs to run one cell: its episode seeds and the policy file per primitive."""
 
-    Each process steps its share of a cell's episodes in lockstep and calls its own copy of the
-    policies once per step on its batch; only the cell goes out and the episode summaries come
-    back, so the cores never wait on each other within a cell.
-    """
+    cell: Cell
+    seeds: list[int]
+    obs_mode: str
+    policy_paths: dict[str, str]
+
+    def shards(self) -> list[list[int]]:
+        return [self.seeds[k::SHARDS] for k in range(SHARDS)]
+
+
+class Runner:
+    """Runs cells on this process plus ``workers`` worker processes (0: in this process only)."""
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
         ctx = mp.get_context("spawn")
-        self._parts: list[Any] = [*(_Remote(ctx) for _ in range(workers)), _Local()]
+        self._remotes = [_Remote(ctx) for _ in range(workers)]
+        self._local = _Local()
 
     def close(self) -> None:
-        for part in self._parts:
-            if isinstance(part, _Remote):
-                part.close()
+        for remote in self._remotes:
+            remote.close()
 
     def __enter__(self) -> Runner:
         return self
@@ -258,29 +261,47 @@ class Runner:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def run(
-        self,
-        cell: Cell,
-        seeds: list[int],
-        obs_mode: str,
-        policy_paths: dict[str, str],
-        on_step: Callable[[int], None] | None = None,
-    ) -> list[dict[str, Any]]:
-        """Run one episode per seed with the policy files ``policy_paths`` (primitive -> path)."""
-        n = len(self._parts)
-        shards = [seeds[k::SHARDS] for k in range(SHARDS)]
-        for k, part in enumerate(self._parts):  # remotes first: they run while this process runs its share
-            part.submit(cell, shards[k::n], obs_mode, policy_paths)
-        results = []
-        for part in self._parts:
-            try:
-                results.append(part.collect())
-            except Exception:
-                for other in self._parts[self._parts.index(part) + 1 :]:  # drain, so the next cell starts clean
-                    with contextlib.suppress(Exception):
-                        other.collect()
-                raise
-        if on_step is not None:
-            on_step(cell.episodes * cell.steps)
-        by_seed = {r["seed"]: r for share in results for r in share}
-        return [by_seed[s] for s in seeds]
+    def run_all(self, jobs: list[CellJob], on_step: Callable[[int], None] | None = None) -> Iterator[list[dict]]:
+        """Yield each cell's episode summaries (in seed order), cell by cell in order.
+
+        Batches go to whichever process is free; a failing batch stops the run once the batches
+        already running elsewhere have come back, and its error is raised here.
+        """
+        queue = deque((i, k) for i, job in enumerate(jobs) for k, shard in enumerate(job.shards()) if shard)
+        expected = [sum(1 for shard in job.shards() if shard) for job in jobs]
+        done: list[dict[int, list[dict]]] = [{} for _ in jobs]
+        busy: dict[_Remote, tuple[int, int]] = {}
+
+        def args(i: int, k: int) -> tuple[Any, ...]:
+            job = jobs[i]
+            return job.cell, job.shards()[k], job.obs_mode, job.policy_paths
+
+        def finish(i: int, k: int, summaries: list[dict]) -> None:
+            done[i][k] = summaries
+            if on_step is not None:
+                on_step(len(summaries) * jobs[i].cell.steps)
+
+        next_cell = 0
+        try:
+            while queue or busy:
+                for remote in self._remotes:
+                    if remote not in busy and queue:
+                        busy[remote] = queue.popleft()
+                        remote.submit(*args(*busy[remote]))
+                if queue:  # this process takes a batch too
+                    i, k = queue.popleft()
+                    finish(i, k, self._local.run(*args(i, k)))
+                elif busy:
+                    wait([remote.conn for remote in busy])
+                for remote in [r for r in busy if r.conn.poll()]:
+                    finish(*busy.pop(remote), remote.collect())
+                while next_cell < len(jobs) and len(done[next_cell]) == expected[next_cell]:
+                    by_seed = {r["seed"]: r for share in done[next_cell].values() for r in share}
+                    yield [by_seed[s] for s in jobs[next_cell].seeds]
+                    done[next_cell] = {}
+                    next_cell += 1
+        except BaseException:
+            for remote in busy:  # drain, so the workers are idle when they are closed
+                with contextlib.suppress(Exception):
+                    remote.collect()
+            raise
