@@ -283,7 +283,7 @@ class Runner:
 
         next_cell = 0
         try:
-            while queue or busy:
+            while queue or busy or next_cell < len(jobs):
                 for remote in self._remotes:
                     if remote not in busy and queue:
                         busy[remote] = queue.popleft()
