@@ -24,7 +24,6 @@ import io
 import json
 import math
 import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,7 @@ from filelock import FileLock
 from scipy import stats
 
 from tensegrity_bench import __version__
+from tensegrity_bench.atomic import atomic_path
 from tensegrity_bench.evaluation.suites import Suite, get_suite
 
 COLUMNS = (
@@ -198,18 +198,12 @@ def submit(results_path: Path, root: Path, name: str, train_steps: int | None = 
 
 
 def _write(path: Path, rows: Sequence[dict[str, str]]) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-            writer.writeheader()
-            writer.writerows(rows)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 def iqm_with_ci(scores: np.ndarray, seed: int = 0) -> tuple[float, float, float]:

@@ -17,13 +17,14 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+
+from tensegrity_bench.atomic import atomic_path
 
 POLICY_FORMAT = 1
 OBS_MODES = ("flat", "graph")
@@ -170,14 +171,8 @@ def save_policy(
                 raise
             scripted = torch.jit.trace(module, example)
     out = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=out.parent if str(out.parent) else ".", prefix=f".{out.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        torch.jit.save(scripted, tmp, _extra_files={META_FILE: json.dumps(asdict(meta), sort_keys=True)})
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(out) as tmp:
+        torch.jit.save(scripted, str(tmp), _extra_files={META_FILE: json.dumps(asdict(meta), sort_keys=True)})
     return out
 
 

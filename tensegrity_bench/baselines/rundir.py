@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import shutil
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
+
+from tensegrity_bench.atomic import atomic_path
 
 CURVE_FIELDS = (
     "step",
@@ -71,12 +72,10 @@ class Curve:
         self._rewrite(rows)
 
     def _rewrite(self, rows: list[dict[str, str]]) -> None:
-        tmp = self.path.with_suffix(".csv.tmp")
-        with tmp.open("w", newline="") as fh:
+        with atomic_path(self.path) as tmp, tmp.open("w", newline="") as fh:
             writer = csv.DictWriter(fh, fieldnames=CURVE_FIELDS)
             writer.writeheader()
             writer.writerows(rows)
-        os.replace(tmp, self.path)
 
     def append(self, **row: Any) -> None:
         with self.path.open("a", newline="") as fh:

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Annotated
 
 import numpy as np
 import typer
 
+from tensegrity_bench.atomic import atomic_path
 from tensegrity_bench.cli.errors import UserError
 from tensegrity_bench.envs import ENV_IDS
 from tensegrity_bench.generator.spec import MAX_BARS, MIN_BARS
@@ -95,15 +95,9 @@ def rollout(
         if terminated or truncated:
             break
     env.close()
-    fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=suffix)
-    os.close(fd)
-    try:
+    with atomic_path(out, suffix=suffix) as tmp:
         if suffix == ".gif":
             iio.imwrite(tmp, np.stack(frames), duration=1000 / VIDEO_FPS, loop=0)
         else:
             iio.imwrite(tmp, np.stack(frames), fps=VIDEO_FPS, codec="libx264")
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     typer.echo(f"wrote {out} ({len(frames)} frames, {len(frames) / VIDEO_FPS:.1f} s)")

@@ -5,7 +5,6 @@ from __future__ import annotations
 import datetime as dt
 import json
 import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
@@ -14,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from tensegrity_bench import __version__
+from tensegrity_bench.atomic import atomic_path
 from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
 from tensegrity_bench.evaluation.metrics import aggregate
 from tensegrity_bench.evaluation.runner import CellJob, Runner, episode_seed
@@ -121,11 +121,5 @@ def _finite(obj: Any) -> Any:
 def write_results(results: dict[str, Any], path: Path) -> None:
     """Write the results JSON atomically (a crash leaves the old file or none, never half a file)."""
     text = json.dumps(_finite(results), indent=1, allow_nan=False) + "\n"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)

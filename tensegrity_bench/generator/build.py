@@ -7,8 +7,6 @@ them (plus a preview PNG) atomically: either every file of the morphology lands 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,6 +14,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from tensegrity_bench.atomic import atomic_path
 from tensegrity_bench.generator.formfind import ACTIVE, PASSIVE, FormFound, form_find, min_rod_clearance
 from tensegrity_bench.generator.graph import build_graph
 from tensegrity_bench.generator.mjcf import build_mjcf, nominal_setpoints
@@ -26,10 +25,6 @@ SETTLED_DRIFT = 1e-2  # m, largest end-cap drift over DRIFT_WINDOW accepted as "
 DRIFT_WINDOW = 1.0  # s
 RELAX_CHUNK = 5  # physics steps between kinetic-energy checks while settling
 QPOS_DECIMALS = 6  # keyframe qpos precision in the MJCF, also applied before it is stored
-
-
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 
 class GenerationError(RuntimeError):
@@ -173,18 +168,6 @@ def _summary(morph: Morphology, clearance: float) -> dict[str, Any]:
     }
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o666 & ~_UMASK)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def morphology_files(morph: Morphology, preview: bool = True) -> dict[str, bytes]:
     """File name -> bytes for a morphology: ``prismN.xml``, ``prismN.graph.json`` and the PNG preview."""
     files = {
@@ -208,6 +191,7 @@ def write_morphology(morph: Morphology, out_dir: Path, preview: bool = True) -> 
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, data in files.items():
-        _atomic_write(out_dir / name, data)
+        with atomic_path(out_dir / name) as tmp:
+            tmp.write_bytes(data)
         paths.append(out_dir / name)
     return paths
