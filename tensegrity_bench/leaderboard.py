@@ -34,6 +34,7 @@ from scipy import stats
 
 from tensegrity_bench import __version__
 from tensegrity_bench.atomic import atomic_path
+from tensegrity_bench.evaluation.results import ResultsError, read_results
 from tensegrity_bench.evaluation.suites import Suite, get_suite
 
 COLUMNS = (
@@ -78,14 +79,12 @@ def board_path(root: Path, suite: str) -> Path:
 
 
 def load_results(path: Path) -> dict[str, Any]:
-    """Parse a results JSON or raise LeaderboardError."""
-    if not path.is_file():
-        raise LeaderboardError(f"results file {path} does not exist")
+    """Parse a results JSON (:func:`read_results`) that can go on a board, or raise LeaderboardError."""
     try:
-        results = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise LeaderboardError(f"{path} is not a complete results JSON ({getattr(err, 'msg', err)})") from None
-    if not isinstance(results, dict) or not {"suite", "suite_version", "cells", "policy"} <= set(results):
+        results = read_results(path)
+    except ResultsError as err:
+        raise LeaderboardError(str(err)) from None
+    if not {"suite", "suite_version", "cells", "policy"} <= set(results):
         raise LeaderboardError(f"{path} is not a tbench results file (needs suite, suite_version, policy, cells)")
     return results
 

@@ -156,7 +156,8 @@ def run_train(job: TrainJob, threads: int = 2) -> str:
 
 def run_eval(job: EvalJob) -> str:
     """Evaluate (or skip) one job; returns what happened."""
-    from tensegrity_bench.evaluation.evaluate import evaluate, write_results
+    from tensegrity_bench.evaluation.evaluate import evaluate
+    from tensegrity_bench.evaluation.results import write_results
     from tensegrity_bench.evaluation.suites import get_suite, quick
     from tensegrity_bench.policy import Policy
 

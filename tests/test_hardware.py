@@ -230,6 +230,27 @@ def test_hw_cli_eval_zero_report_and_hardware_board(tmp_path: Path, monkeypatch,
     assert "tbench hw eval" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("content", "needle"),
+    [
+        (None, "does not exist"),
+        ('{"cells": [', "not a complete results JSON"),
+        ("[1, 2]", "not a tbench results file"),
+        ('{"hardware": true, "cells": []}', "not a `tbench hw eval` result"),
+        ('{"suite": "nominal", "cells": [{"task": "tracking"}]}', "not a `tbench hw eval` result"),
+    ],
+)
+def test_hw_report_refuses_bad_results_in_one_line(tmp_path: Path, monkeypatch, capsys, content, needle) -> None:
+    results = tmp_path / "hw.json"
+    if content is not None:
+        results.write_text(content)
+    figure = tmp_path / "svr.png"
+    assert run_cli(["hw", "report", str(results), "--out", str(figure)], monkeypatch) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1, err
+    assert not figure.exists()
+
+
 def test_a_can_error_trips_the_watchdog_and_ends_in_the_safe_state(tmp_path: Path, monkeypatch) -> None:
     from can.interfaces.virtual import VirtualBus
 

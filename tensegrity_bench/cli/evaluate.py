@@ -59,7 +59,8 @@ def eval_cmd(
     """Score policy files on a fixed suite; writes a results JSON and prints a summary table."""
     from dataclasses import replace
 
-    from tensegrity_bench.evaluation.evaluate import evaluate, write_results
+    from tensegrity_bench.evaluation.evaluate import evaluate
+    from tensegrity_bench.evaluation.results import write_results
     from tensegrity_bench.evaluation.suites import get_suite
     from tensegrity_bench.evaluation.suites import quick as quick_suite
     from tensegrity_bench.policy import Policy, PolicyError

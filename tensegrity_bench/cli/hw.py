@@ -42,7 +42,7 @@ def hw_eval_cmd(
     log: Annotated[Path | None, typer.Option(help="JSON-lines step log (default: the config's log.path).")] = None,
 ) -> None:
     """Run a policy at 50 Hz on the robot, with timing statistics; writes a results JSON marked hardware."""
-    from tensegrity_bench.evaluation.evaluate import write_results
+    from tensegrity_bench.evaluation.results import write_results
     from tensegrity_bench.hardware.run import hw_eval
     from tensegrity_bench.policy import Policy, PolicyError
 
@@ -122,16 +122,15 @@ def hw_report_cmd(
     episodes: Annotated[int, typer.Option(help="Simulated episodes to compare with.")] = 5,
 ) -> None:
     """Set a hardware trial beside simulation of the same policy: speed, yaw rate, CoM drift, paths."""
+    from tensegrity_bench.evaluation.results import ResultsError, read_results
     from tensegrity_bench.hardware.report import report
     from tensegrity_bench.policy import PolicyError
 
-    if not results.is_file():
-        raise UserError(f"results file {results} does not exist")
     try:
-        data = json.loads(results.read_text())
-    except json.JSONDecodeError:
-        raise UserError(f"{results} is not valid JSON") from None
-    if not isinstance(data, dict) or not data.get("hardware") or "yaw_start" not in data.get("cells", [{}])[0]:
+        data = read_results(results)
+    except ResultsError as err:
+        raise UserError(str(err)) from None
+    if not data.get("hardware") or not data["cells"] or "yaw_start" not in data["cells"][0]:
         raise UserError(f"{results} is not a `tbench hw eval` result")
     if episodes < 1:
         raise UserError(f"--episodes must be >= 1, got {episodes}")

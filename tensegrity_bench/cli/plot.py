@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated
 
@@ -15,14 +14,12 @@ FIGURES = Path("results") / "figures"
 
 
 def _results(path: Path, suite: str | None = None) -> dict:
-    if not path.is_file():
-        raise UserError(f"results file {path} does not exist")
+    from tensegrity_bench.evaluation.results import ResultsError, read_results
+
     try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError:
-        raise UserError(f"{path} is not valid JSON") from None
-    if not isinstance(data, dict) or "cells" not in data:
-        raise UserError(f"{path} is not a tbench results file")
+        data = read_results(path)
+    except ResultsError as err:
+        raise UserError(str(err)) from None
     if suite is not None and data.get("suite") != suite:
         raise UserError(f"{path} is a {data.get('suite')!r} result; this figure needs the {suite!r} suite")
     return data

@@ -1,26 +1,20 @@
-"""Score policies on a suite: run every cell, aggregate metrics, write one results JSON atomically."""
+"""Score policies on a suite: run every cell and aggregate its metrics into one results dict."""
 
 from __future__ import annotations
 
 import datetime as dt
-import json
 import os
 from collections.abc import Callable
 from dataclasses import asdict
-from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from tensegrity_bench import __version__
-from tensegrity_bench.atomic import atomic_path
 from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
 from tensegrity_bench.evaluation.metrics import aggregate
+from tensegrity_bench.evaluation.results import RESULTS_FORMAT
 from tensegrity_bench.evaluation.runner import CellJob, Runner, episode_seed
 from tensegrity_bench.evaluation.suites import Suite
 from tensegrity_bench.policy import Policy, PolicyError
-
-RESULTS_FORMAT = 1
 
 
 def _policy_record(policy: Policy) -> dict[str, Any]:
@@ -105,21 +99,3 @@ def evaluate(
         "primitives": {task: _policy_record(p) for task, p in sorted(policies.items()) if task in suite.tasks()},
         "cells": cells,
     }
-
-
-def _finite(obj: Any) -> Any:
-    """JSON has no NaN: write non-finite floats as null."""
-    if isinstance(obj, float):
-        return obj if np.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    return obj
-
-
-def write_results(results: dict[str, Any], path: Path) -> None:
-    """Write the results JSON atomically (a crash leaves the old file or none, never half a file)."""
-    text = json.dumps(_finite(results), indent=1, allow_nan=False) + "\n"
-    with atomic_path(path) as tmp:
-        tmp.write_text(text)
