@@ -144,6 +144,26 @@ def test_graph_edges_are_the_cap_to_cap_distances_and_nodes_the_caps(bars: int) 
     env.close()
 
 
+@pytest.mark.parametrize(("bars", "obs_mode"), [(3, "flat"), (3, "graph"), (5, "flat"), (5, "graph")])
+def test_fast_observation_equals_the_reference_contract(bars: int, obs_mode: str) -> None:
+    from tensegrity_bench.envs.tensegrity_env import observation_from_caps
+
+    env = gym.make("tbench/Tracking-v0", bars=bars, obs_mode=obs_mode)
+    env.reset(seed=2)
+    u = env.unwrapped
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        obs, *_ = env.step(rng.uniform(-1, 1, 2 * bars).astype(np.float32))
+    task = u.task.task_vector(u.robot.com_xy())
+    ref = observation_from_caps(obs_mode, u.robot.caps(), u.robot.cap_velocities(), task, u.edge_index, u._edge_onehot)
+    pairs = [(obs[k], ref[k]) for k in ("nodes", "edges")] if obs_mode == "graph" else [(obs, ref)]
+    for got, want in pairs:
+        assert got.dtype == want.dtype == np.float32 and got.shape == want.shape
+        np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)
+    assert env.observation_space.contains(obs)
+    env.close()
+
+
 def test_noisy_caps_give_noisy_edge_distances() -> None:
     env = gym.make("tbench/Tracking-v0", bars=3, obs_mode="graph", perturbations=[("obs_noise", 0.05)])
     obs, _ = env.reset(seed=0)

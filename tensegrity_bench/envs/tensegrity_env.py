@@ -43,6 +43,42 @@ NODE_DIM = 6 + TASK_DIM
 EDGE_DIM = 1 + len(EDGE_TYPES)
 
 
+def observation_space(obs_mode: str, n_caps: int, n_edges: int) -> spaces.Space:
+    """The observation space of ``obs_mode`` (see module docstring); the hardware adapter shares it."""
+    if obs_mode == "flat":
+        return spaces.Box(-np.inf, np.inf, shape=(6 * n_caps + TASK_DIM,), dtype=np.float32)
+    return spaces.Dict(
+        {
+            "nodes": spaces.Box(-np.inf, np.inf, shape=(n_caps, NODE_DIM), dtype=np.float32),
+            "edges": spaces.Box(-np.inf, np.inf, shape=(n_edges, EDGE_DIM), dtype=np.float32),
+        }
+    )
+
+
+def observation_from_caps(
+    obs_mode: str,
+    caps: np.ndarray,
+    velocities: np.ndarray,
+    task: np.ndarray,
+    edge_index: np.ndarray,
+    edge_onehot: np.ndarray,
+) -> Any:
+    """The observation contract written once, from end caps (2N, 3), their velocities and the task vector.
+
+    The hardware adapter and perturbed sim envs (noisy caps) use it as is; the env's unperturbed
+    fast path builds the same arrays in place, and a test holds it to this.
+    """
+    rel = caps - caps.mean(axis=0)
+    if obs_mode == "flat":
+        return np.concatenate([rel.ravel(), velocities.ravel(), task]).astype(np.float32)
+    nodes = np.concatenate([rel, velocities, np.broadcast_to(task, (len(caps), TASK_DIM))], axis=1)
+    distance = np.linalg.norm(caps[edge_index[1]] - caps[edge_index[0]], axis=1, keepdims=True)
+    return {
+        "nodes": nodes.astype(np.float32),
+        "edges": np.concatenate([distance, edge_onehot], axis=1).astype(np.float32),
+    }
+
+
 class TensegrityEnv(gym.Env[Any, np.ndarray]):
     """A locomotion task on an N-bar prism tensegrity (see module docstring)."""
 
@@ -77,27 +113,19 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
 
         n_caps, n_act = self.robot.n_caps, self.robot.n_act
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
-        if obs_mode == "flat":
-            self.observation_space = spaces.Box(-np.inf, np.inf, shape=(6 * n_caps + TASK_DIM,), dtype=np.float32)
-        else:
-            self.observation_space = spaces.Dict(
-                {
-                    "nodes": spaces.Box(-np.inf, np.inf, shape=(n_caps, NODE_DIM), dtype=np.float32),
-                    "edges": spaces.Box(-np.inf, np.inf, shape=(self.edge_index.shape[1], EDGE_DIM), dtype=np.float32),
-                }
-            )
+        self.observation_space = observation_space(obs_mode, n_caps, self.edge_index.shape[1])
         self._yaw = 0.0
         self._t = 0.0
         self._com = np.zeros(2)
         self._n3 = 3 * n_caps
         self._flat_buf = np.zeros(6 * n_caps + TASK_DIM, dtype=np.float32)
         self._rel_view = self._flat_buf[: self._n3].reshape(n_caps, 3)
-        self._member_src, self._member_dst = self.edge_index[0, 0::2], self.edge_index[1, 0::2]
         if not np.array_equal(self.edge_index[:, 1::2], self.edge_index[::-1, 0::2]):
             raise ValueError("graph edges must come in (a -> b, b -> a) pairs")
         self._edge_buf = np.concatenate([np.zeros((len(self.edge_type), 1), np.float32), self._edge_onehot], axis=1)
-        # Edge distances without touching the caps: a cable's is its MuJoCo tendon length (same two
-        # sites), a rod's is constant. Only perturbations that move the observed caps need the geometry.
+        # The fast path's edge distances without touching the caps: a cable's is its MuJoCo tendon
+        # length (same two sites), a rod's is constant. Perturbations that move the observed caps
+        # take observation_from_caps instead.
         members = self.morphology.graph["edges"][0::2]
         model = self.robot.model
         self._member_distance = np.zeros(len(members))
@@ -115,14 +143,15 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
 
     # --- observation -------------------------------------------------------------------------
     def _observe(self, caps: np.ndarray, com_xy: np.ndarray, centroid: np.ndarray | None = None) -> Any:
-        """Observation from the end caps; ``centroid`` may be passed in when the caps are the true ones."""
-        if self._observed_caps_move:
+        """Observation from the true end caps (``centroid``: theirs, if the caller has it already)."""
+        task = self.task.task_vector(com_xy)
+        if self._observed_caps_move:  # the policy sees other caps than MuJoCo's: the reference path
             for pert in self.perturbations:
                 caps = pert.observe_caps(caps, self.np_random)
-            centroid = None
+            velocities = self.robot.cap_velocities()
+            return observation_from_caps(self.obs_mode, caps, velocities, task, self.edge_index, self._edge_onehot)
         if centroid is None:
             centroid, _ = self.robot.centroid_and_lateral(caps)
-        task = self.task.task_vector(com_xy)
         if self.obs_mode == "flat":  # written in place into one buffer, returned as a copy
             out = self._flat_buf
             np.subtract(caps, centroid, out=self._rel_view)
@@ -133,12 +162,8 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         np.subtract(caps, centroid, out=nodes[:, :3])
         nodes[:, 3:6], nodes[:, 6:] = self.robot.cap_velocities(), task
         # Edges come in (a -> b, b -> a) pairs: one distance per member, written to both.
-        if self._observed_caps_move:
-            diff = caps[self._member_dst] - caps[self._member_src]
-            distance = np.sqrt((diff * diff).sum(axis=1))
-        else:
-            distance = self._member_distance
-            distance[self._cable_members] = self.robot.data.ten_length[self._cable_tendons]
+        distance = self._member_distance
+        distance[self._cable_members] = self.robot.data.ten_length[self._cable_tendons]
         edges = self._edge_buf.copy()
         edges[0::2, 0] = edges[1::2, 0] = distance
         return {"nodes": nodes, "edges": edges}

@@ -21,8 +21,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from tensegrity_bench.envs.tasks import TASK_DIM, control_cost, make_task
-from tensegrity_bench.envs.tensegrity_env import EDGE_DIM, NODE_DIM
+from tensegrity_bench.envs.tasks import control_cost, make_task
+from tensegrity_bench.envs.tensegrity_env import observation_from_caps, observation_space
 from tensegrity_bench.generator.graph import EDGE_TYPES, edge_arrays
 from tensegrity_bench.generator.pose import yaw_of
 from tensegrity_bench.hardware.bus import MotorBus
@@ -65,13 +65,7 @@ class HardwareEnv(gym.Env):
         self.filter = CommandFilter(config.length_min, config.length_max, config.slew_m_per_s, self.dt)
         self.watchdog = Watchdog(config.stale_s)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.n_act,), dtype=np.float32)
-        if obs_mode == "flat":
-            self.observation_space = spaces.Box(-np.inf, np.inf, shape=(6 * self.n_caps + TASK_DIM,), dtype=np.float32)
-        else:
-            self.observation_space = spaces.Dict({
-                "nodes": spaces.Box(-np.inf, np.inf, shape=(self.n_caps, NODE_DIM), dtype=np.float32),
-                "edges": spaces.Box(-np.inf, np.inf, shape=(len(self.edge_type), EDGE_DIM), dtype=np.float32),
-            })  # fmt: skip
+        self.observation_space = observation_space(obs_mode, self.n_caps, len(self.edge_type))
         self.bars = config.bars
         self.timing: list[float] = []
         self.missed = 0
@@ -91,17 +85,8 @@ class HardwareEnv(gym.Env):
         return caps, {int(k): [round(float(x), 5) for x in v] for k, v in markers.items()}
 
     def _observe(self, caps: np.ndarray) -> Any:
-        rel = caps - caps.mean(axis=0)
         task = self.task.task_vector(caps.mean(axis=0)[:2])
-        if self.obs_mode == "flat":
-            return np.concatenate([rel.ravel(), self.vel.ravel(), task]).astype(np.float32)
-        nodes = np.concatenate([rel, self.vel, np.broadcast_to(task, (self.n_caps, TASK_DIM))], axis=1)
-        src, dst = self.edge_index
-        dist = np.linalg.norm(caps[dst] - caps[src], axis=1, keepdims=True)
-        return {
-            "nodes": nodes.astype(np.float32),
-            "edges": np.concatenate([dist, self._onehot], axis=1).astype(np.float32),
-        }
+        return observation_from_caps(self.obs_mode, caps, self.vel, task, self.edge_index, self._onehot)
 
     # --- gymnasium API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
