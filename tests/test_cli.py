@@ -115,4 +115,5 @@ def test_bench_eval_prints_a_ratio(monkeypatch: pytest.MonkeyPatch, capsys) -> N
     assert run_cli(args, monkeypatch) == 0
     row = json.loads(capsys.readouterr().out)
     assert row["control_steps"] == 7 * 2 * 5 and 0 < row["ratio"] < 5
+    assert row["same_episodes"] is True  # the bound replays the eval's own episodes, bit for bit
     assert run_cli(["bench-eval", "--suite", "trajectory"], monkeypatch) == 2

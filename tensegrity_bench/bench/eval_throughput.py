@@ -1,28 +1,36 @@
 """Evaluation throughput against the raw MuJoCo bound for the same episodes.
 
-The bound is what bare ``mujoco.mj_step`` does for the same control steps (20 physics steps each) on
-the same models in the same number of processes running at once (the main process steps a share
-too), measured, not assumed: two processes on two cores do not run twice as fast as one. The eval
-side is ``evaluate`` end to end (worker start-up, resets, observations, batched policy calls,
-metrics) on the same cells.
+The bound is what bare MuJoCo does for *the same episodes*: the eval is run once in-process with
+every robot's physics recorded (its state when the episode's first control step begins, then each
+control step's commands and the model fields a perturbation may edit), and those episodes (settling
+included) are replayed with the same ``mj_step2`` / ``mj_step`` / ``mj_step1`` calls and nothing
+else, split over the same number of processes running at once (two processes on two cores do not
+run twice as fast as one). The replay's final joint positions are compared with the eval's, bit for
+bit. The eval side is ``evaluate`` end to end (worker start-up, resets, observations, batched policy
+calls, metrics) on the same cells.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import tempfile
 import time
-from dataclasses import dataclass, replace
+from collections.abc import Iterator
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import torch
 
+from tensegrity_bench.envs.robot import Robot
 from tensegrity_bench.evaluation.evaluate import evaluate
-from tensegrity_bench.evaluation.suites import Suite, get_suite
+from tensegrity_bench.evaluation.suites import get_suite
 from tensegrity_bench.morphology import load_morphology
 from tensegrity_bench.policy import Policy, PolicyMeta, save_policy
+
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 @dataclass(frozen=True)
@@ -34,39 +42,93 @@ class EvalThroughput:
     control_steps: int
     eval_steps_per_s: float
     raw_bound_steps_per_s: float
+    same_episodes: bool  # every replayed episode ended in the eval's final joint positions, bit for bit
 
     @property
     def ratio(self) -> float:
         return self.eval_steps_per_s / self.raw_bound_steps_per_s
 
 
-def _raw_rate(xml_and_substeps: list[tuple[str, int, float]], seconds: float) -> float:
-    """Bare mj_step control steps/s of one process over the models, weighted by their share."""
-    time_per_step = 0.0
-    for xml, substeps, share in xml_and_substeps:
-        model = mujoco.MjModel.from_xml_string(xml)
-        data = mujoco.MjData(model)
-        mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
-        rng = np.random.default_rng(0)
-        n, start = 0, time.perf_counter()
-        while time.perf_counter() - start < seconds * share:
-            data.ctrl[:] = rng.uniform(0.1, 0.8, model.nu)
-            mujoco.mj_step(model, data, substeps)
-            n += 1
-        time_per_step += share * (time.perf_counter() - start) / max(n, 1)
-    return 1.0 / time_per_step
+@dataclass
+class _Episode:
+    """One robot episode's physics: enough to replay it with bare MuJoCo calls."""
+
+    bars: int
+    state: np.ndarray  # mjSTATE_INTEGRATION before the first control step (settling included)
+    ctrl: list[np.ndarray] = field(default_factory=list)
+    stiffness: list[np.ndarray] = field(default_factory=list)
+    gravity: list[np.ndarray] = field(default_factory=list)
+    final_qpos: np.ndarray | None = None
 
 
-def _raw_bound(suite: Suite, processes: int, seconds: float = 3.0) -> float:
-    """Sum of the raw rates of ``processes`` processes stepping at the same time."""
-    total = sum(c.episodes * c.steps for c in suite.cells)
-    models = []
-    for bars in sorted({c.bars for c in suite.cells}):
-        share = sum(c.episodes * c.steps for c in suite.cells if c.bars == bars) / total
-        morph = load_morphology(bars)
-        models.append((morph.xml, morph.spec.substeps, share))
+@contextlib.contextmanager
+def _recording() -> Iterator[list[_Episode]]:
+    """Record every ``Robot`` episode stepped inside the block (patches ``Robot`` for its duration)."""
+    episodes: list[_Episode] = []
+    current: dict[int, _Episode] = {}
+    step, reset = Robot.step, Robot.reset
+
+    def recording_reset(self: Robot, *args: object, **kwargs: object) -> None:
+        current.pop(id(self), None)  # the next control step, settling included, starts an episode
+        reset(self, *args, **kwargs)
+
+    def recording_step(self: Robot, lengths: np.ndarray) -> None:
+        episode = current.get(id(self))
+        if episode is None:
+            state = np.empty(mujoco.mj_stateSize(self.model, _STATE))
+            mujoco.mj_getState(self.model, self.data, state, _STATE)
+            episode = current[id(self)] = _Episode(self.bars, state)
+            episodes.append(episode)
+        episode.ctrl.append(np.array(lengths, dtype=float))
+        episode.stiffness.append(self.model.tendon_stiffness.copy())
+        episode.gravity.append(self.model.opt.gravity.copy())
+        step(self, lengths)
+        episode.final_qpos = self.data.qpos.copy()
+
+    Robot.step, Robot.reset = recording_step, recording_reset  # type: ignore[method-assign]
+    try:
+        yield episodes
+    finally:
+        Robot.step, Robot.reset = step, reset  # type: ignore[method-assign]
+
+
+def _replay(episodes: list[_Episode]) -> tuple[float, bool]:
+    """Seconds to replay ``episodes`` with bare MuJoCo calls, and whether each ends where the eval did."""
+    models = {bars: mujoco.MjModel.from_xml_string(load_morphology(bars).xml) for bars in {e.bars for e in episodes}}
+    datas = {bars: mujoco.MjData(model) for bars, model in models.items()}
+    plans = []  # everything but the stepping is prepared before the clock starts
+    for e in episodes:
+        stiffness, gravity = np.array(e.stiffness), np.array(e.gravity)
+        varying = bool((stiffness != stiffness[0]).any() or (gravity != gravity[0]).any())
+        plans.append((e, np.array(e.ctrl), stiffness, gravity, varying))
+    same = True
+    elapsed = 0.0
+    for e, ctrl, stiffness, gravity, varying in plans:
+        model, data = models[e.bars], datas[e.bars]
+        substeps = load_morphology(e.bars).spec.substeps
+        model.tendon_stiffness[:], model.opt.gravity[:] = stiffness[0], gravity[0]
+        start = time.perf_counter()
+        mujoco.mj_setState(model, data, e.state, _STATE)
+        mujoco.mj_step1(model, data)
+        for k in range(len(ctrl)):
+            if varying:
+                model.tendon_stiffness[:], model.opt.gravity[:] = stiffness[k], gravity[k]
+            data.ctrl[:] = ctrl[k]
+            mujoco.mj_step2(model, data)
+            if substeps > 1:
+                mujoco.mj_step(model, data, substeps - 1)
+            mujoco.mj_step1(model, data)
+        elapsed += time.perf_counter() - start
+        same = same and np.array_equal(data.qpos, e.final_qpos)
+    return elapsed, same
+
+
+def _raw_bound(episodes: list[_Episode], control_steps: int, processes: int) -> tuple[float, bool]:
+    """Control steps/s of replaying all ``episodes`` on ``processes`` processes at once."""
+    shares = [episodes[k::processes] for k in range(processes)]
     with mp.get_context("spawn").Pool(processes) as pool:
-        return float(sum(pool.starmap(_raw_rate, [(models, seconds)] * processes)))
+        results = pool.map(_replay, shares)
+    return control_steps / max(seconds for seconds, _ in results), all(same for _, same in results)
 
 
 def measure(suite_name: str = "nominal", episodes: int = 32, steps: int = 250, workers: int = 1) -> EvalThroughput:
@@ -76,12 +138,14 @@ def measure(suite_name: str = "nominal", episodes: int = 32, steps: int = 250, w
     torch.manual_seed(0)
     module = torch.nn.Sequential(torch.nn.Linear(38, 64), torch.nn.Tanh(), torch.nn.Linear(64, 6), torch.nn.Tanh())
     torch.set_num_threads(1)
-    raw = _raw_bound(suite, workers + 1)
     control_steps = sum(c.episodes * c.steps for c in suite.cells)
     with tempfile.TemporaryDirectory() as tmp:  # the workers load the policy file from here
         path = save_policy(module, Path(tmp) / "bench.pt", PolicyMeta("flat", "tracking", 3, "bench", "bench"))
-        policy = Policy(path)
+        policies = {task: Policy(path) for task in suite.tasks()}
+        with _recording() as recorded:  # in-process: the results, hence the episodes, do not depend on workers
+            evaluate(suite, policies, workers=0)
+        raw, same = _raw_bound(recorded, control_steps, workers + 1)
         start = time.perf_counter()
-        evaluate(suite, {task: policy for task in suite.tasks()}, workers=workers)
+        evaluate(suite, policies, workers=workers)
         elapsed = time.perf_counter() - start
-    return EvalThroughput(suite.name, workers, control_steps, control_steps / elapsed, raw)
+    return EvalThroughput(suite.name, workers, control_steps, control_steps / elapsed, raw, same)

@@ -98,5 +98,12 @@ def bench_eval(
     table.add_column("raw mj_step bound", justify="right")
     table.add_column("ratio", justify="right")
     table.add_column("goal", justify="right")
-    table.add_row(f"{r.eval_steps_per_s:,.0f}", f"{r.raw_bound_steps_per_s:,.0f}", f"{r.ratio:.2f}", ">= 0.8")
+    table.add_column("same episodes", justify="right")
+    table.add_row(
+        f"{r.eval_steps_per_s:,.0f}",
+        f"{r.raw_bound_steps_per_s:,.0f}",
+        f"{r.ratio:.2f}",
+        ">= 0.8",
+        "yes" if r.same_episodes else "NO",
+    )
     Console().print(table)

@@ -1,0 +1,22 @@
+from __future__ import annotations
+
+import gymnasium as gym
+
+from tensegrity_bench.bench import eval_throughput
+from tensegrity_bench.envs.robot import Robot
+
+
+def test_eval_bound_replays_recorded_episodes_bit_for_bit() -> None:
+    env = gym.make("tbench/TurnCCW-v0", bars=3)
+    step = Robot.step
+    with eval_throughput._recording() as episodes:
+        for seed in (0, 1):
+            env.reset(seed=seed)
+            for _ in range(5):
+                env.step(env.action_space.sample())
+    assert Robot.step is step  # the patch ends with the block
+    assert len(episodes) == 2 and all(len(e.ctrl) > 5 for e in episodes)  # settling steps are recorded too
+    seconds, same = eval_throughput._replay(episodes)
+    assert seconds > 0 and same
+    episodes[1].ctrl[-1] = episodes[1].ctrl[-1] + 0.05  # another command: the replay must notice
+    assert not eval_throughput._replay(episodes)[1]
