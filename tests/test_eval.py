@@ -105,6 +105,19 @@ def test_in_process_and_worker_runs_agree(tmp_path: Path) -> None:
         assert a["per_episode"] == b["per_episode"]
 
 
+def test_a_worker_that_dies_is_one_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from tensegrity_bench.evaluation import runner
+
+    path = str(write(tmp_path / "flat.pt", FlatPolicy()))
+    cell = quick(get_suite("nominal")).cells[0]
+    jobs = [runner.CellJob(cell, [1, 2], "flat", {"tracking": path})]
+    monkeypatch.setattr(runner, "_take", lambda claim, total: None)  # this process leaves every batch to the worker
+    with runner.Runner(1) as run:
+        run._remotes[0].proc.kill()
+        with pytest.raises(RuntimeError, match=r"evaluation worker died \(exit code -9\)"):
+            list(run.run_all(jobs))
+
+
 def _err(args: list[str], monkeypatch, capsys) -> str:
     assert run_cli(["eval", *args], monkeypatch) == 2
     err = capsys.readouterr().err

@@ -2,20 +2,19 @@
 
 A cell's episodes always form SHARDS fixed batches (every episode draws only from its own seed),
 so a policy sees the same batches with any number of workers and results do not depend on it.
-The batches of all cells form one queue: the main process and each worker process take the next
-batch whenever they are free, step it in lockstep with their own copy of the policy files, and
-send back only the episode summaries. No process waits for another between cells, and the main
-process works while the workers are still starting. ``workers=0`` runs everything in this process.
+The batches of all cells form one list: the main process and each worker process take the next
+batch (a shared counter) whenever they are free, step it in lockstep with their own copy of the
+policy files, and send back only the episode summaries through a queue. No process waits for
+another, and the main process works while the workers are still starting. ``workers=0`` runs everything in this process.
 """
 
 from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
-from collections import deque
+import queue
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from multiprocessing.connection import wait
 from typing import Any
 
 import numpy as np
@@ -181,52 +180,69 @@ class _Local:
         return out
 
 
-def _serve(conn: Any) -> None:
-    """Worker process loop: runs shares of cells until told to close; errors go back as messages."""
+def _serve(conn: Any, claim: Any, results: Any) -> None:
+    """Worker process loop: take the next batch of the job list whenever free, until none is left.
+
+    The job list comes through ``conn``; each batch's summaries (or its error) go onto ``results``,
+    whose feeder thread sends them while the next batch already runs. ``None`` ends the process.
+    """
     import torch
 
     torch.set_num_threads(1)  # one policy thread per process: the processes already fill the cores
     local = _Local()
     while True:
-        args = conn.recv()
-        if args is None:
+        jobs = conn.recv()
+        if jobs is None:
+            results.cancel_join_thread()  # the main process has all it wants: exit without flushing
             conn.close()
             return
-        try:
-            conn.send(("ok", local.run(*args)))
-        except Exception as err:  # report it to the main process, which raises it there
-            conn.send(("error", (type(err).__name__, str(err))))
+        batches = _batches(jobs)
+        while (index := _take(claim, len(batches))) is not None:
+            try:
+                results.put(("ok", index, local.run(*_batch_args(jobs, *batches[index]))))
+            except Exception as err:  # report it to the main process, which raises it there
+                results.put(("error", index, (type(err).__name__, str(err))))
+
+
+def _take(claim: Any, total: int) -> int | None:
+    """Claim the next batch index shared by all processes; None when every batch is taken."""
+    with claim.get_lock():
+        index = claim.value
+        if index >= total:
+            return None
+        claim.value = index + 1
+    return index
 
 
 class _Remote:
-    """A share of the episodes run in a worker process."""
+    """A worker process that takes batches from the shared job list."""
 
-    def __init__(self, ctx: Any) -> None:
+    def __init__(self, ctx: Any, claim: Any, results: Any) -> None:
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_serve, args=(child,), daemon=True)
+        self.proc = ctx.Process(target=_serve, args=(child, claim, results), daemon=True)
         self.proc.start()
 
-    def submit(self, *args: Any) -> None:
-        self.conn.send(args)
-
-    def collect(self) -> Any:
-        try:
-            status, payload = self.conn.recv()
-        except (EOFError, OSError):
-            raise RuntimeError(f"evaluation worker died (exit code {self.proc.exitcode})") from None
-        if status == "ok":
-            return payload
-        kind, message = payload
-        if kind == "PolicyError":
-            from tensegrity_bench.policy import PolicyError
-
-            raise PolicyError(message)
-        raise RuntimeError(f"evaluation worker failed: {kind}: {message}")
+    def start(self, jobs: list[CellJob]) -> None:
+        self.conn.send(jobs)
 
     def close(self) -> None:
         with contextlib.suppress(BrokenPipeError, OSError):
             self.conn.send(None)
         self.proc.join(timeout=5)
+        if self.proc.is_alive():  # still in a batch of a run that was given up
+            self.proc.terminate()
+
+
+def _worker_error(*payload: Any) -> Exception:
+    """The exception a failed batch stands for: its own (this process) or a worker's (kind, message)."""
+    if len(payload) == 1 and isinstance(payload[0], Exception):
+        return payload[0]
+    kind, message = payload
+    if kind == "PolicyError":
+        from tensegrity_bench.policy import PolicyError
+
+        return PolicyError(message)
+    return RuntimeError(f"evaluation worker failed: {kind}: {message}")
 
 
 @dataclass(frozen=True)
@@ -242,18 +258,40 @@ class CellJob:
         return [self.seeds[k::SHARDS] for k in range(SHARDS)]
 
 
+def _batches(jobs: list[CellJob]) -> list[tuple[int, int]]:
+    """(job, shard) of every non-empty batch, in the order processes take them."""
+    return [(i, k) for i, job in enumerate(jobs) for k, shard in enumerate(job.shards()) if shard]
+
+
+def _batch_args(jobs: list[CellJob], i: int, k: int) -> tuple[Any, ...]:
+    job = jobs[i]
+    return job.cell, job.shards()[k], job.obs_mode, job.policy_paths
+
+
 class Runner:
-    """Runs cells on this process plus ``workers`` worker processes (0: in this process only)."""
+    """Runs cells on this process plus ``workers`` worker processes (0: in this process only).
+
+    A Runner runs one job list; the workers start at construction, so they boot while the caller
+    prepares the jobs, and end at ``close``.
+    """
+
+    POLL_S = 0.2  # how often a waiting main process checks that its workers are alive
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
         ctx = mp.get_context("spawn")
-        self._remotes = [_Remote(ctx) for _ in range(workers)]
+        self._claim = ctx.Value("q", 0)  # index of the next batch nobody has taken
+        self._results = ctx.Queue()
+        self._remotes = [_Remote(ctx, self._claim, self._results) for _ in range(workers)]
         self._local = _Local()
+        self._used = False
 
     def close(self) -> None:
+        with self._claim.get_lock():
+            self._claim.value = 1 << 62  # nobody takes another batch
         for remote in self._remotes:
             remote.close()
+        self._results.close()
 
     def __enter__(self) -> Runner:
         return self
@@ -264,44 +302,61 @@ class Runner:
     def run_all(self, jobs: list[CellJob], on_step: Callable[[int], None] | None = None) -> Iterator[list[dict]]:
         """Yield each cell's episode summaries (in seed order), cell by cell in order.
 
-        Batches go to whichever process is free; a failing batch stops the run once the batches
-        already running elsewhere have come back, and its error is raised here.
+        Every process takes the next batch when it is free; a failing batch stops the taking of
+        new ones, and its error is raised here once the batches already running have come back.
         """
-        queue = deque((i, k) for i, job in enumerate(jobs) for k, shard in enumerate(job.shards()) if shard)
+        if self._used:
+            raise RuntimeError("a Runner runs one job list; make another for the next")
+        self._used = True
+        batches = _batches(jobs)
         expected = [sum(1 for shard in job.shards() if shard) for job in jobs]
         done: list[dict[int, list[dict]]] = [{} for _ in jobs]
-        busy: dict[_Remote, tuple[int, int]] = {}
-
-        def args(i: int, k: int) -> tuple[Any, ...]:
-            job = jobs[i]
-            return job.cell, job.shards()[k], job.obs_mode, job.policy_paths
-
-        def finish(i: int, k: int, summaries: list[dict]) -> None:
-            done[i][k] = summaries
-            if on_step is not None:
-                on_step(len(summaries) * jobs[i].cell.steps)
-
+        pending = set(range(len(batches)))
+        error: Exception | None = None
         next_cell = 0
-        try:
-            while queue or busy or next_cell < len(jobs):
-                for remote in self._remotes:
-                    if remote not in busy and queue:
-                        busy[remote] = queue.popleft()
-                        remote.submit(*args(*busy[remote]))
-                if queue:  # this process takes a batch too
-                    i, k = queue.popleft()
-                    finish(i, k, self._local.run(*args(i, k)))
-                elif busy:
-                    wait([remote.conn for remote in busy])
-                for remote in [r for r in busy if r.conn.poll()]:
-                    finish(*busy.pop(remote), remote.collect())
-                while next_cell < len(jobs) and len(done[next_cell]) == expected[next_cell]:
-                    by_seed = {r["seed"]: r for share in done[next_cell].values() for r in share}
-                    yield [by_seed[s] for s in jobs[next_cell].seeds]
-                    done[next_cell] = {}
-                    next_cell += 1
-        except BaseException:
-            for remote in busy:  # drain, so the workers are idle when they are closed
-                with contextlib.suppress(Exception):
-                    remote.collect()
-            raise
+        for remote in self._remotes:
+            remote.start(jobs)
+
+        def finish(status: str, index: int, payload: Any) -> None:
+            nonlocal error
+            pending.discard(index)
+            if status == "error":
+                error = error or _worker_error(*payload)
+                with self._claim.get_lock():  # nobody takes another batch; wait only for those taken
+                    taken, self._claim.value = min(self._claim.value, len(batches)), len(batches)
+                pending.difference_update(range(taken, len(batches)))
+                return
+            i, k = batches[index]
+            done[i][k] = payload
+            if on_step is not None:
+                on_step(len(payload) * jobs[i].cell.steps)
+
+        def ready() -> Iterator[list[dict]]:
+            nonlocal next_cell
+            while error is None and next_cell < len(jobs) and len(done[next_cell]) == expected[next_cell]:
+                by_seed = {r["seed"]: r for share in done[next_cell].values() for r in share}
+                yield [by_seed[s] for s in jobs[next_cell].seeds]
+                done[next_cell] = {}
+                next_cell += 1
+
+        while pending:
+            with contextlib.suppress(queue.Empty):
+                while True:  # whatever the workers have sent meanwhile
+                    finish(*self._results.get_nowait())
+            yield from ready()
+            index = _take(self._claim, len(batches)) if error is None else None
+            if index is not None:  # this process takes a batch too
+                try:
+                    finish("ok", index, self._local.run(*_batch_args(jobs, *batches[index])))
+                except Exception as err:
+                    finish("error", index, (err,))
+            elif pending:
+                try:
+                    finish(*self._results.get(timeout=self.POLL_S))
+                except queue.Empty:
+                    dead = [r.proc.exitcode for r in self._remotes if not r.proc.is_alive()]
+                    if dead:
+                        raise RuntimeError(f"evaluation worker died (exit code {dead[0]})") from None
+        if error is not None:
+            raise error
+        yield from ready()
