@@ -59,7 +59,7 @@ COLUMNS = (
 )
 # The per-cell score a suite is ranked by, per task (higher is better after the sign).
 SCORE = {
-    "tracking": ("success", 1.0),
+    "tracking": ("approach", 1.0),  # continuous: success within 0.3 m is 0 for most budgets
     "turn-ccw": ("yaw_rate_deg_s", 1.0),
     "turn-cw": ("yaw_rate_deg_s", 1.0),
     "infinity": ("waypoints_reached", 1.0),

@@ -113,7 +113,7 @@ def cross_morphology(results: dict[str, Any], out: Path) -> Path:
 
 
 def robustness(results: dict[str, Any], out: Path) -> Path:
-    """Paper Fig. 8: tracking success and turning yaw rate against each perturbation family's level."""
+    """Paper Fig. 8: tracking approach and turning yaw rate against each perturbation family's level."""
     families = sorted({c["perturbation"] for c in _cells(results)})
     fig, axes = plt.subplots(2, len(families), figsize=(3.2 * len(families), 6), squeeze=False)
     for col, family in enumerate(families):
@@ -121,7 +121,7 @@ def robustness(results: dict[str, Any], out: Path) -> Path:
         levels = sorted({json.dumps(c["level"]) for c in cells}, key=lambda s: json.loads(s))
         x = np.arange(len(levels))
         for row, (tasks, metric) in enumerate(
-            ((("tracking",), "success"), (("turn-ccw", "turn-cw"), "yaw_rate_deg_s"))
+            ((("tracking",), "approach"), (("turn-ccw", "turn-cw"), "yaw_rate_deg_s"))
         ):
             for task in tasks:
                 by_level = {json.dumps(c["level"]): c["metrics"][metric] for c in cells if c["task"] == task}

@@ -175,3 +175,17 @@ def test_every_registered_suite_is_frozen_and_named() -> None:
         assert suite.version >= 1
     assert len(get_suite("cross-morphology").cells) == 3
     assert all(c.episodes == 100 for c in get_suite("cross-morphology").cells)
+
+
+def test_tracking_metrics_of_known_paths() -> None:
+    import numpy as np
+
+    from tensegrity_bench.evaluation.metrics import tracking_metrics
+
+    start, target = np.zeros(2), np.array([2.0, 0.0])
+    reached = tracking_metrics(np.array([[0.0, 0.0], [1.0, 0.5], [2.0, 0.0]]), start, target)
+    assert reached["approach"] == 1.0 and reached["success"] == 1.0 and reached["progress"] == 2.0
+    assert reached["lateral_deviation"] == pytest.approx(0.5 / 3)
+    back = tracking_metrics(np.array([[0.0, 0.0], [-1.0, 0.0]]), start, target)
+    assert back["approach"] == pytest.approx(-0.5) and back["success"] == 0.0 and back["progress"] == -1.0
+    assert tracking_metrics(np.array([[0.0, 0.0], [2.0, 2.0]]), start, target)["approach"] == pytest.approx(0.0)

@@ -24,7 +24,7 @@ def fake_results(suite_name: str, sha: str, algo: str = "g-sac-2", score: float 
     for cell in suite.cells:
         metrics = {
             name: {"mean": score, "ci_low": score - 0.1, "ci_high": score + 0.1}
-            for name in ("success", "yaw_rate_deg_s", "waypoints_reached", "return")
+            for name in ("approach", "yaw_rate_deg_s", "waypoints_reached", "return")
         }
         cells.append(
             {
@@ -72,7 +72,7 @@ def test_submit_appends_rows_with_the_schema(tmp_path: Path, monkeypatch, capsys
     assert len(rows) == len(get_suite("nominal").cells) * 4
     assert tuple(rows[0]) == COLUMNS
     assert {r["submission"] for r in rows} == {"gsac-s0"} and rows[0]["train_steps"] == "100000"
-    assert any(r["metric"].startswith("success@-30deg") for r in rows)
+    assert any(r["metric"].startswith("approach@-30deg") for r in rows)
     assert board_path(root, "cross-morphology").name == "cross_morphology.csv"
 
 
@@ -103,7 +103,7 @@ def test_duplicates_and_invalid_results_leave_the_board_unchanged(tmp_path: Path
     old["suite_version"] = 0
     refused(write(tmp_path, "e.json", old), "e", "suite version 0")
     nan = fake_results("nominal", "fff")
-    nan["cells"][1]["metrics"]["success"]["mean"] = None
+    nan["cells"][1]["metrics"]["approach"]["mean"] = None
     refused(write(tmp_path, "f.json", nan), "f", "is not finite")
     refused(tmp_path / "missing.json", "g", "does not exist")
 

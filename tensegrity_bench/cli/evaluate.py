@@ -13,7 +13,7 @@ from tensegrity_bench.cli.errors import UserError, check_writable_dir
 from tensegrity_bench.cli.progress import progress_bar
 
 HEADLINE = {  # the metrics shown in the summary table, per task
-    "tracking": ("rms_final_distance", "success", "return"),
+    "tracking": ("rms_final_distance", "approach", "success", "return"),
     "turn-ccw": ("yaw_rate_deg_s", "com_drift", "return"),
     "turn-cw": ("yaw_rate_deg_s", "com_drift", "return"),
 }

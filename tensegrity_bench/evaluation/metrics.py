@@ -44,6 +44,7 @@ def tracking_metrics(path: np.ndarray, start: np.ndarray, target: np.ndarray) ->
     return {
         "final_distance": final,
         "success": float(final < SUCCESS_RADIUS),
+        "approach": 1.0 - final / to_target,  # share of the start-target distance closed: 1 at the target
         "lateral_deviation": float(np.abs(signed).mean()),
         "progress": float(direction @ rel[-1]),
         "final_along": float(direction @ rel[-1]) - to_target,  # final position in the target's frame
