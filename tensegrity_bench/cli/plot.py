@@ -71,7 +71,7 @@ def robust(
     results: Annotated[Path, typer.Argument(help="A robustness results file.")],
     out: Annotated[Path, typer.Option(help="PNG to write.")] = FIGURES / "robustness.png",
 ) -> None:
-    """Tracking success and yaw rate per perturbation family and level (paper Fig. 8)."""
+    """Tracking approach and yaw rate per perturbation family and level (paper Fig. 8)."""
     from tensegrity_bench.plots import robustness
 
     data = _results(results, "robustness")
