@@ -69,7 +69,7 @@ def tracking_and_turning(results: Sequence[dict[str, Any]], out: Path) -> Path:
     """Paper Fig. 5: tracking dispersion per waypoint offset, yaw rates of both turns, per policy."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.5))
     for k, res in enumerate(results):
-        name = res["policy"]["metadata"]["name"]
+        name = _label(res)
         tracking = [c for c in _cells(res) if c["task"] == "tracking" and c["offset_deg"] is not None]
         offsets = [c["offset_deg"] for c in tracking]
         m = [c["metrics"]["rms_final_distance"] for c in tracking]
@@ -112,27 +112,37 @@ def cross_morphology(results: dict[str, Any], out: Path) -> Path:
     return _save(fig, out)
 
 
-def robustness(results: dict[str, Any], out: Path) -> Path:
-    """Paper Fig. 8: tracking approach and turning yaw rate against each perturbation family's level."""
-    families = sorted({c["perturbation"] for c in _cells(results)})
+def _label(results: dict[str, Any]) -> str:
+    """A policy's legend label: its algo (the tracking policy's, for multi-primitive results)."""
+    meta = results["policy"]["metadata"]
+    return str(meta.get("algo") or meta.get("name"))
+
+
+def robustness(results: Sequence[dict[str, Any]], out: Path) -> Path:
+    """Paper Fig. 8: tracking approach and turning yaw rate per perturbation level, one colour per policy."""
+    families = sorted({c["perturbation"] for res in results for c in _cells(res)})
     fig, axes = plt.subplots(2, len(families), figsize=(3.2 * len(families), 6), squeeze=False)
-    for col, family in enumerate(families):
-        cells = [c for c in _cells(results) if c["perturbation"] == family]
-        levels = sorted({json.dumps(c["level"]) for c in cells}, key=lambda s: json.loads(s))
-        x = np.arange(len(levels))
-        for row, (tasks, metric) in enumerate(
-            ((("tracking",), "approach"), (("turn-ccw", "turn-cw"), "yaw_rate_deg_s"))
-        ):
-            for task in tasks:
-                by_level = {json.dumps(c["level"]): c["metrics"][metric] for c in cells if c["task"] == task}
-                means = [by_level[lv]["mean"] for lv in levels]
-                low = [by_level[lv]["mean"] - by_level[lv]["ci_low"] for lv in levels]
-                high = [by_level[lv]["ci_high"] - by_level[lv]["mean"] for lv in levels]
-                axes[row, col].errorbar(x, means, yerr=[low, high], fmt="o-", capsize=3, label=task)
-            axes[row, col].set_xticks(x, [str(json.loads(lv)) for lv in levels], rotation=45, fontsize=7)
-            axes[row, col].set(ylabel=metric if col == 0 else None)
-        axes[0, col].set_title(family)
-        axes[1, col].legend(fontsize=7)
+    rows = ((("tracking",), "approach"), (("turn-ccw", "turn-cw"), "yaw_rate_deg_s"))
+    for k, res in enumerate(results):
+        for col, family in enumerate(families):
+            cells = [c for c in _cells(res) if c["perturbation"] == family]
+            levels = sorted({json.dumps(c["level"]) for c in cells}, key=lambda s: json.loads(s))
+            x = np.arange(len(levels)) + 0.1 * k
+            for row, (tasks, metric) in enumerate(rows):
+                for style, task in zip(("o-", "s--"), tasks, strict=False):
+                    by_level = {json.dumps(c["level"]): c["metrics"][metric] for c in cells if c["task"] == task}
+                    means = [by_level[lv]["mean"] for lv in levels]
+                    low = [by_level[lv]["mean"] - by_level[lv]["ci_low"] for lv in levels]
+                    high = [by_level[lv]["ci_high"] - by_level[lv]["mean"] for lv in levels]
+                    label = f"{_label(res)} {task}"
+                    axes[row, col].errorbar(
+                        x, means, yerr=[low, high], fmt=style, color=f"C{k}", capsize=3, label=label
+                    )
+                axes[row, col].set_xticks(x - 0.1 * k, [str(json.loads(lv)) for lv in levels], rotation=45, fontsize=7)
+                axes[row, col].set(ylabel=metric if col == 0 else None)
+            axes[0, col].set_title(family)
+    for row in range(2):
+        axes[row, 0].legend(fontsize=7)
     return _save(fig, out)
 
 

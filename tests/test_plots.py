@@ -46,7 +46,7 @@ def test_every_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -
 
     robust = tmp_path / "rob.json"
     assert run_cli(["eval", str(NOMINAL), "--suite", "robustness", "--quick", "--out", str(robust)], monkeypatch) == 0
-    assert run_cli(["plot", "robustness", str(robust), "--out", str(tmp_path / "r.png")], monkeypatch) == 0
+    assert run_cli(["plot", "robustness", str(robust), str(robust), "--out", str(tmp_path / "r.png")], monkeypatch) == 0
     assert _png(tmp_path / "r.png")
 
     capsys.readouterr()

@@ -68,13 +68,13 @@ def cross(
 
 @app.command("robustness")
 def robust(
-    results: Annotated[Path, typer.Argument(help="A robustness results file.")],
+    results: Annotated[list[Path], typer.Argument(help="Robustness results, one per policy.")],
     out: Annotated[Path, typer.Option(help="PNG to write.")] = FIGURES / "robustness.png",
 ) -> None:
-    """Tracking approach and yaw rate per perturbation family and level (paper Fig. 8)."""
+    """Tracking approach and yaw rate per perturbation family and level, per policy (paper Fig. 8)."""
     from tensegrity_bench.plots import robustness
 
-    data = _results(results, "robustness")
+    data = [_results(p, "robustness") for p in results]
     check_writable_dir(out.parent, "--out")
     typer.echo(f"wrote {robustness(data, out)}")
 
