@@ -114,6 +114,7 @@ def test_a_worker_that_dies_is_one_error(tmp_path: Path, monkeypatch: pytest.Mon
     monkeypatch.setattr(runner, "_take", lambda claim, total: None)  # this process leaves every batch to the worker
     with runner.Runner(1) as run:
         run._remotes[0].proc.kill()
+        run._remotes[0].proc.join()  # dead before the jobs are sent: the send fails, the wait notices
         with pytest.raises(RuntimeError, match=r"evaluation worker died \(exit code -9\)"):
             list(run.run_all(jobs))
 

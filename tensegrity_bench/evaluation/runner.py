@@ -223,7 +223,8 @@ class _Remote:
         self.proc.start()
 
     def start(self, jobs: list[CellJob]) -> None:
-        self.conn.send(jobs)
+        with contextlib.suppress(BrokenPipeError, OSError):  # a dead worker is noticed while waiting on it
+            self.conn.send(jobs)
 
     def close(self) -> None:
         with contextlib.suppress(BrokenPipeError, OSError):
