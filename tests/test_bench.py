@@ -20,3 +20,17 @@ def test_eval_bound_replays_recorded_episodes_bit_for_bit() -> None:
     assert seconds > 0 and same
     episodes[1].ctrl[-1] = episodes[1].ctrl[-1] + 0.05  # another command: the replay must notice
     assert not eval_throughput._replay(episodes)[1]
+
+
+def test_eval_bound_replays_model_edits_of_perturbations() -> None:
+    from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
+
+    perturbed = [("dynamic_stiffness", (0.4, 3.0)), ("slope", 15.0), ("actuation_bias", 0.06)]
+    env = TensegrityEnv(task="tracking", bars=3, perturbations=perturbed)
+    with eval_throughput._recording() as episodes:
+        env.reset(seed=3)
+        for _ in range(10):
+            env.step(env.action_space.sample())
+    (episode,) = episodes
+    assert len({s.tobytes() for s in episode.stiffness}) > 1  # the stiffness moved during the episode
+    assert eval_throughput._replay(episodes)[1]
