@@ -109,6 +109,8 @@ def rows_for(
     if suite.name == "hardware":  # one trial per file: any cell of the suite, and nothing else
         if not results.get("hardware") or not by_key or not set(by_key) <= set(expected):
             raise LeaderboardError(f"{source} is not a `tbench hw eval` result of a hardware cell")
+        if results.get("twin"):
+            raise LeaderboardError(f"{source} is a digital-twin run (`hw eval --twin`); the board takes robot trials")
         expected = {k: v for k, v in expected.items() if k in by_key}
     missing = sorted(set(expected) - set(by_key))
     if missing:

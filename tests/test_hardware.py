@@ -224,8 +224,12 @@ def test_hw_cli_eval_zero_report_and_hardware_board(tmp_path: Path, monkeypatch,
     printed = capsys.readouterr().out
     assert figure.read_bytes()[:4] == b"\x89PNG" and "forward_speed_m_s" in printed and "yaw_rate_deg_s" in printed
     root = tmp_path / "boards"
-    assert run_cli(["submit", str(out), "--name", "twin-trial", "--root", str(root)], monkeypatch) == 0
-    assert (root / "hardware.csv").read_text().count("twin-trial") >= 4
+    assert run_cli(["submit", str(out), "--name", "twin-trial", "--root", str(root)], monkeypatch) == 2
+    assert "digital-twin run" in capsys.readouterr().err and not root.exists()
+    robot = json.loads(out.read_text()) | {"twin": False}  # the same trial as if run on the robot
+    (tmp_path / "robot.json").write_text(json.dumps(robot))
+    assert run_cli(["submit", str(tmp_path / "robot.json"), "--name", "trial", "--root", str(root)], monkeypatch) == 0
+    assert (root / "hardware.csv").read_text().count("trial") >= 4
     assert run_cli(["eval", str(tmp_path / "flat.pt"), "--suite", "hardware"], monkeypatch) == 2
     assert "tbench hw eval" in capsys.readouterr().err
 
