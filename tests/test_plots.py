@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -52,6 +53,15 @@ def test_every_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -
     capsys.readouterr()
     assert run_cli(["plot", "robustness", str(nominal), "--out", str(tmp_path / "bad.png")], monkeypatch) == 2
     assert "needs the 'robustness' suite" in capsys.readouterr().err
+    old = json.loads(robust.read_text())
+    for cell in old["cells"]:
+        cell["metrics"].pop("approach", None)
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    assert (
+        run_cli(["plot", "robustness", str(tmp_path / "old.json"), "--out", str(tmp_path / "bad.png")], monkeypatch)
+        == 2
+    )
+    assert "no tracking metric 'approach'" in capsys.readouterr().err
     assert run_cli(["plot", "curves", str(tmp_path)], monkeypatch) == 2
     assert "is not a run directory" in capsys.readouterr().err
     assert not (tmp_path / "bad.png").exists()

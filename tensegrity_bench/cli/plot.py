@@ -75,6 +75,11 @@ def robust(
     from tensegrity_bench.plots import robustness
 
     data = [_results(p, "robustness") for p in results]
+    for path, res in zip(results, data, strict=True):
+        if any("approach" not in c["metrics"] for c in res["cells"] if c["task"] == "tracking"):
+            raise UserError(
+                f"{path} has no tracking metric 'approach' (an older tbench wrote it): re-run `tbench eval` for it"
+            )
     check_writable_dir(out.parent, "--out")
     typer.echo(f"wrote {robustness(data, out)}")
 
