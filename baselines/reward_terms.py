@@ -1,6 +1,7 @@
 """Split a policy's episodic return into the reward's terms (task progress, yaw, drift, control cost).
 
     .venv/bin/python baselines/reward_terms.py baselines/runs/g-sac-2-turn-ccw-3bar-s0/policy.pt [...]
+    .venv/bin/python baselines/reward_terms.py random:turn-ccw     # uniform random actions, 3 bars
 
 Runs 5 deterministic episodes (seeds 100-104) of each policy on its own task and 3-bar prism and
 prints the mean of each term per episode: for turning, reward_task = yaw term d (psi_T - psi_0)
@@ -26,18 +27,28 @@ def _batch(obs: object) -> object:
 
 
 def terms(path: str) -> dict[str, float]:
-    """Mean per-episode reward terms of one policy file on its own task."""
-    policy = Policy(path)
-    task = policy.meta.task
-    env = TensegrityEnv(task=task, bars=policy.meta.bars, obs_mode=policy.meta.obs_mode)
-    policy.bind(env)
+    """Mean per-episode reward terms of one policy file on its own task (``random:TASK``: uniform actions)."""
+    policy = None if path.startswith("random:") else Policy(path)
+    task = path.removeprefix("random:") if policy is None else policy.meta.task
+    env = (
+        TensegrityEnv(task=task, bars=3)
+        if policy is None
+        else TensegrityEnv(task=task, bars=policy.meta.bars, obs_mode=policy.meta.obs_mode)
+    )
+    if policy is not None:
+        policy.bind(env)
+    rng = np.random.default_rng(0)
     sign = {"turn-ccw": 1.0, "turn-cw": -1.0}.get(task, 0.0)
     rows = []
     for seed in range(100, 100 + EPISODES):
         obs, info = env.reset(seed=seed)
         yaw0, task_sum, ctrl_sum = info["yaw"], 0.0, 0.0
         for _ in range(500):  # the registered 10-s episode
-            obs, _, terminated, _, info = env.step(policy.act(_batch(obs))[0])
+            if policy is None:
+                action = rng.uniform(-1.0, 1.0, env.action_space.shape).astype(np.float32)
+            else:
+                action = policy.act(_batch(obs))[0]
+            obs, _, terminated, _, info = env.step(action)
             task_sum += info["reward_task"]
             ctrl_sum += info["reward_ctrl"]
             if terminated:
