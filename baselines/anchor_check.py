@@ -43,6 +43,10 @@ class Outward(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+def _make() -> gym.Env:
+    return Outward(gym.make("tbench/Tracking-v0", bars=3))
+
+
 def _deterministic(model: SAC, env: gym.Env, episodes: int = 3) -> list[tuple[float, float]]:
     out = []
     for k in range(episodes):
@@ -77,10 +81,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    make = lambda: Outward(gym.make("tbench/Tracking-v0", bars=3))  # noqa: E731
     model = SAC(
         "MlpPolicy",
-        make(),
+        _make(),
         learning_rate=3e-4,
         batch_size=128,
         buffer_size=1_000_000,
@@ -89,7 +92,7 @@ def main() -> None:
         seed=args.seed,
         device="cpu",
     )
-    model.learn(args.steps, callback=_Report(make(), every=12_500))
+    model.learn(args.steps, callback=_Report(_make(), every=12_500))
 
 
 if __name__ == "__main__":

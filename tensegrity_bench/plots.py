@@ -65,6 +65,12 @@ def _cells(results: dict[str, Any]) -> list[dict[str, Any]]:
     return results["cells"]
 
 
+def _label(results: dict[str, Any]) -> str:
+    """A policy's legend label: its algo (the tracking policy's, for multi-primitive results)."""
+    meta = results["policy"]["metadata"]
+    return str(meta.get("algo") or meta.get("name"))
+
+
 def tracking_and_turning(results: Sequence[dict[str, Any]], out: Path) -> Path:
     """Paper Fig. 5: tracking dispersion per waypoint offset, yaw rates of both turns, per policy."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.5))
@@ -110,12 +116,6 @@ def cross_morphology(results: dict[str, Any], out: Path) -> Path:
         ax.set_aspect("equal", adjustable="datalim")
     axes[0, 0].legend(fontsize=8)
     return _save(fig, out)
-
-
-def _label(results: dict[str, Any]) -> str:
-    """A policy's legend label: its algo (the tracking policy's, for multi-primitive results)."""
-    meta = results["policy"]["metadata"]
-    return str(meta.get("algo") or meta.get("name"))
 
 
 def robustness(results: Sequence[dict[str, Any]], out: Path) -> Path:
