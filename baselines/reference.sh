@@ -2,7 +2,7 @@
 # The exact commands behind the reference runs, in the order they are run. Re-running this script
 # skips finished runs (runs/NAME/policy.pt exists), resumes killed ones from their checkpoint and
 # starts the rest; each finished run's config, curve and policy are copied to baselines/runs/NAME/.
-# Budget: 100k env steps per run (see results/README.md for why), seed 0 first.
+# Budget: 100k env steps per run (see results/README.md for why), seed 0 first; one 1M-step probe.
 # An optional argument is a shell pattern on run names: `bash baselines/reference.sh 'm-sac-*'` runs only
 # those (the rest are skipped, not deleted).
 set -euo pipefail
@@ -43,3 +43,6 @@ done
 for layers in 1 3; do
   run "g-sac-$layers-tracking-3bar-s0" --algo g-sac --layers "$layers" --task tracking --seed 0
 done
+# Budget probe: does G-SAC-2 learn turning given 10x the budget? (100k learns tracking only; see
+# results/README.md.) Run it on its own core beside the grid: bash baselines/reference.sh '*-1m'
+STEPS=1000000 run "g-sac-2-turn-ccw-3bar-s0-1m" --algo g-sac --layers 2 --task turn-ccw --seed 0
