@@ -161,4 +161,9 @@ def test_ranking_normalises_per_cell_and_orders_algos(tmp_path: Path, monkeypatc
     assert [r["algo"] for r in ranked] == ["g-sac-2", "m-sac"]
     assert ranked[0]["runs"] == 2 and ranked[0]["iqm"] == pytest.approx((0.9 + 0.8) / 2 / 0.9)
     assert run_cli(["leaderboard", "nominal", "--root", str(root)], monkeypatch) == 0
-    assert "g-sac-2" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "g-sac-2" in out and "n/a (1 seed)" not in out  # two seeds each: an interval
+    res = write(tmp_path, "td3.json", fake_results("nominal", "t0", "td3", 0.5))
+    assert submit([str(res), "--name", "td3-0", "--root", str(root)], monkeypatch, capsys)[0] == 0
+    assert run_cli(["leaderboard", "nominal", "--root", str(root)], monkeypatch) == 0
+    assert "n/a (1 seed)" in capsys.readouterr().out  # over seeds, one seed has no interval

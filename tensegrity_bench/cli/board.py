@@ -59,6 +59,6 @@ def leaderboard_cmd(
             str(r["runs"]),
             str(r["cells"]),
             f"{r['iqm']:.3f}",
-            f"[{r['ci_low']:.3f}, {r['ci_high']:.3f}]",
+            f"[{r['ci_low']:.3f}, {r['ci_high']:.3f}]" if r["runs"] > 1 else "n/a (1 seed)",
         )
     Console().print(table)
