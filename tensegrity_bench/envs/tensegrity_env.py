@@ -199,8 +199,8 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         self._t += self.robot.control_dt
         failure = self.robot.failure(BLOW_UP_SPEED)
         if failure is not None:
-            info = {"cmd_length": lengths, "start_xy": self.task.start_xy.copy(), **self.task.info()}
-            info.update(failure=failure, com_xy=com_before.copy(), yaw=yaw_before, reward_task=0.0, reward_ctrl=0.0)
+            info = self._info(lengths, com_before, yaw_before, 0.0, 0.0)
+            info["failure"] = failure
             return self._zero_obs(), 0.0, True, False, info
         caps = self.robot.caps()
         centroid, lateral = self.robot.centroid_and_lateral(caps)
@@ -210,9 +210,16 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         self._com = com_after
         r_task = self.task.reward_task(com_before, com_after, yaw_before, self._yaw)
         r_ctrl = control_cost(lengths, self.robot.nominal_length)
-        info = {"cmd_length": lengths, "start_xy": self.task.start_xy.copy(), **self.task.info()}
-        info.update(com_xy=com_after.copy(), yaw=self._yaw, reward_task=r_task, reward_ctrl=r_ctrl)
+        info = self._info(lengths, com_after, self._yaw, r_task, r_ctrl)
         return self._observe(caps, com_after, centroid), r_task - r_ctrl, False, False, info
+
+    def _info(
+        self, lengths: np.ndarray, com_xy: np.ndarray, yaw: float, r_task: float, r_ctrl: float
+    ) -> dict[str, Any]:
+        """The step's ``info`` (fresh arrays: a caller may keep or edit them)."""
+        info = {"cmd_length": lengths, "start_xy": self.task.start_xy.copy(), **self.task.info()}
+        info.update(com_xy=com_xy.copy(), yaw=yaw, reward_task=r_task, reward_ctrl=r_ctrl)
+        return info
 
     def _actuate(self, lengths: np.ndarray) -> np.ndarray:
         for pert in self.perturbations:
