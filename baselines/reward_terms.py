@@ -67,7 +67,10 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     for path in args.policies:
-        row = terms(path)
+        try:
+            row = terms(path)
+        except ValueError as err:  # PolicyError, unknown task: one line, nothing else printed for it
+            parser.error(str(err))
         print(path, " ".join(f"{k} {v:.2f}" for k, v in row.items()), flush=True)
 
 
