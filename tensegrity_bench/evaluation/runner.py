@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import queue
+import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -27,6 +28,10 @@ from tensegrity_bench.evaluation.suites import Cell
 TURN_SIGN = {"turn-ccw": 1.0, "turn-cw": -1.0}
 PATH_STRIDE = 10  # control steps between the CoM samples a trajectory episode keeps (0.2 s)
 SHARDS = 2  # a cell's episodes always split into this many lockstep batches, whatever the process count
+# Linux forks the workers: they start in milliseconds with everything imported, where a spawned one
+# spends seconds importing torch and MuJoCo (measured: a 1-worker nominal eval 21.5 s forked vs 28.2 s
+# spawned). A forked worker runs torch on one thread, so no OpenMP pool is inherited in use.
+START_METHOD = "fork" if sys.platform == "linux" else "spawn"
 
 
 def episode_seed(base: int, cell_index: int, episode: int) -> int:
@@ -280,7 +285,7 @@ class Runner:
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
-        ctx = mp.get_context("spawn")
+        ctx = mp.get_context(START_METHOD)
         self._claim = ctx.Value("q", 0)  # index of the next batch nobody has taken
         self._results = ctx.Queue()
         self._remotes = [_Remote(ctx, self._claim, self._results) for _ in range(workers)]
