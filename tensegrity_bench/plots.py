@@ -40,24 +40,59 @@ def _curve(run: Path) -> tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarra
     return config, s, w, r
 
 
+def seed_band(curves: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], points: int = 200) -> dict[str, np.ndarray]:
+    """Mean and min-max band over seeds of (steps, wall, return) curves, on the steps all of them cover.
+
+    Each curve is interpolated linearly onto a common grid of env steps; ``wall`` is the seeds' mean
+    wall-clock at each grid step.
+    """
+    first = max(float(s[0]) for s, _, _ in curves)
+    last = min(float(s[-1]) for s, _, _ in curves)
+    if last < first:
+        raise ValueError("the runs' curves share no range of env steps")
+    grid = np.linspace(first, last, points)
+    returns = np.array([np.interp(grid, s, r) for s, _, r in curves])
+    walls = np.array([np.interp(grid, s, w) for s, w, _ in curves])
+    return {
+        "steps": grid,
+        "wall": walls.mean(axis=0),
+        "mean": returns.mean(axis=0),
+        "low": returns.min(axis=0),
+        "high": returns.max(axis=0),
+    }
+
+
 def learning_curves(runs: Sequence[Path], out: Path) -> Path:
-    """Paper Fig. 4: episodic return against env steps and against wall-clock, one line per run."""
-    tasks = sorted({json.loads((r / "config.json").read_text())["task"] for r in runs})
-    fig, axes = plt.subplots(len(tasks), 2, figsize=(9, 3 * len(tasks)), squeeze=False)
-    colors: dict[str, Any] = {}
+    """Paper Fig. 4: episodic return against env steps and against wall-clock.
+
+    Runs of one algo on one task (seeds) are drawn as their mean with the min-max band over seeds;
+    a single run as its own line.
+    """
+    groups: dict[tuple[str, str], list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
     for run in runs:
         config, steps, wall, ret = _curve(run)
         label = f"g-sac-{config['layers']}" if config["algo"] == "g-sac" else config["algo"]
+        groups.setdefault((config["task"], label), []).append((steps, wall, ret))
+    tasks = sorted({task for task, _ in groups})
+    fig, axes = plt.subplots(len(tasks), 2, figsize=(9, 3 * len(tasks)), squeeze=False)
+    colors: dict[str, Any] = {}
+    for (task, label), curves in groups.items():
         color = colors.setdefault(label, f"C{len(colors)}")
-        row = tasks.index(config["task"])
-        axes[row, 0].plot(steps, ret, color=color, label=label, alpha=0.8)
-        axes[row, 1].plot(wall / 60, ret, color=color, label=label, alpha=0.8)
+        row = tasks.index(task)
+        if len(curves) == 1:
+            steps, wall, ret = curves[0]
+            axes[row, 0].plot(steps, ret, color=color, label=label, alpha=0.8)
+            axes[row, 1].plot(wall / 60, ret, color=color, label=label, alpha=0.8)
+            continue
+        band = seed_band(curves)
+        name = f"{label} ({len(curves)} seeds)"
+        for ax, x in ((axes[row, 0], band["steps"]), (axes[row, 1], band["wall"] / 60)):
+            ax.plot(x, band["mean"], color=color, label=name)
+            ax.fill_between(x, band["low"], band["high"], color=color, alpha=0.2, linewidth=0)
     for row, task in enumerate(tasks):
         axes[row, 0].set(xlabel="env steps", ylabel=f"{task} return ({SMOOTH}-episode mean)")
         axes[row, 1].set(xlabel="wall-clock [min]")
-        handles, labels = axes[row, 0].get_legend_handles_labels()
-        unique = dict(zip(labels, handles, strict=True))
-        axes[row, 0].legend(unique.values(), unique.keys(), fontsize=8)
+        axes[row, 0].legend(fontsize=8)
     return _save(fig, out)
 
 

@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from tensegrity_bench.plots import seed_band
 
 from .test_cli import run_cli
 from .test_eval import EdgePolicy, write
@@ -25,6 +29,10 @@ def test_every_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -
     )
     assert run_cli(["plot", "curves", str(run), "--out", str(tmp_path / "c.png")], monkeypatch) == 0
     assert _png(tmp_path / "c.png")
+    seed1 = tmp_path / "seed1"  # a second seed of the same algo: drawn as a mean with a band
+    shutil.copytree(run, seed1)
+    assert run_cli(["plot", "curves", str(run), str(seed1), "--out", str(tmp_path / "c2.png")], monkeypatch) == 0
+    assert _png(tmp_path / "c2.png")
 
     nominal = tmp_path / "nominal.json"
     assert run_cli(["eval", str(NOMINAL), "--suite", "nominal", "--quick", "--out", str(nominal)], monkeypatch) == 0
@@ -65,3 +73,17 @@ def test_every_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -
     assert run_cli(["plot", "curves", str(tmp_path)], monkeypatch) == 2
     assert "is not a run directory" in capsys.readouterr().err
     assert not (tmp_path / "bad.png").exists()
+
+
+def test_seed_band_on_known_curves() -> None:
+    steps_a, steps_b = np.array([0.0, 100.0]), np.array([50.0, 150.0])
+    a = (steps_a, np.array([0.0, 10.0]), np.array([0.0, 100.0]))  # return = step
+    b = (steps_b, np.array([0.0, 20.0]), np.array([0.0, 50.0]))  # return = (step - 50) / 2
+    band = seed_band([a, b], points=3)
+    np.testing.assert_allclose(band["steps"], [50.0, 75.0, 100.0])  # only the range both cover
+    np.testing.assert_allclose(band["high"], [50.0, 75.0, 100.0])
+    np.testing.assert_allclose(band["low"], [0.0, 12.5, 25.0])
+    np.testing.assert_allclose(band["mean"], [25.0, 43.75, 62.5])
+    np.testing.assert_allclose(band["wall"], [2.5, 6.25, 10.0])  # mean of 5/0, 7.5/5, 10/10
+    with pytest.raises(ValueError, match="share no range"):
+        seed_band([(np.array([0.0, 1.0]),) * 3, (np.array([2.0, 3.0]),) * 3])

@@ -37,7 +37,10 @@ def curves(
         if not (run / "config.json").is_file() or not (run / "curve.csv").is_file():
             raise UserError(f"{run} is not a run directory (needs config.json and curve.csv)")
     check_writable_dir(out.parent, "--out")
-    typer.echo(f"wrote {learning_curves(runs, out)}")
+    try:
+        typer.echo(f"wrote {learning_curves(runs, out)}")
+    except ValueError as err:  # seeds of one algo whose curves do not overlap
+        raise UserError(f"cannot draw {', '.join(map(str, runs))}: {err}") from None
 
 
 @app.command("nominal")
