@@ -3,6 +3,7 @@
 # skips finished runs (runs/NAME/policy.pt exists), resumes killed ones from their checkpoint and
 # starts the rest; each finished run's config, curve and policy are copied to baselines/runs/NAME/.
 # Budget: 100k env steps per run (see results/README.md for why), seed 0 first; one 1M-step probe.
+# Evaluating and submitting the finished policies: baselines/reference_results.sh ALGO SEED.
 # An optional argument is a shell pattern on run names: `bash baselines/reference.sh 'm-sac-*'` runs only
 # those (the rest are skipped, not deleted).
 set -euo pipefail
