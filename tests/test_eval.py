@@ -15,6 +15,8 @@ from tensegrity_bench.policy import Policy
 
 from .test_cli import run_cli
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 class FlatPolicy(torch.nn.Module):
     """What a user writes in plain torch: obs [B, 38] -> actions [B, 6] in [-1, 1]."""
@@ -103,6 +105,25 @@ def test_in_process_and_worker_runs_agree(tmp_path: Path) -> None:
     two = evaluate(suite, {t: policy for t in suite.tasks()}, seed=1, workers=1)
     for a, b in zip(one["cells"], two["cells"], strict=True):
         assert a["per_episode"] == b["per_episode"]
+
+
+def test_results_do_not_depend_on_the_callers_torch_threads() -> None:
+    """A multi-threaded policy call sums in another order: evaluation pins one thread, then restores."""
+    from tensegrity_bench.evaluation.evaluate import evaluate
+
+    policy = Policy(ROOT / "baselines" / "runs" / "g-sac-2-tracking-3bar-s0" / "policy.pt")
+    suite = quick(get_suite("cross-morphology"))
+    before = torch.get_num_threads()
+    per_thread_count = []
+    try:
+        for threads in (2, 1):
+            torch.set_num_threads(threads)
+            result = evaluate(suite, {"tracking": policy}, seed=3, workers=0)
+            assert torch.get_num_threads() == threads
+            per_thread_count.append([c["per_episode"] for c in result["cells"]])
+    finally:
+        torch.set_num_threads(before)
+    assert per_thread_count[0] == per_thread_count[1]
 
 
 def test_a_worker_that_dies_is_one_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

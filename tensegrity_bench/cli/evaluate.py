@@ -96,9 +96,6 @@ def eval_cmd(
         raise UserError(f"--out {out} is a directory; give a file name")
     check_writable_dir(out.parent, "--out")
 
-    import torch
-
-    torch.set_num_threads(1)  # the policy call is small; leave the cores to the env workers
     total = sum(c.episodes * c.steps for c in chosen.cells)
     console = Console()
     try:

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict
 from typing import Any
 
@@ -15,6 +16,23 @@ from tensegrity_bench.evaluation.results import RESULTS_FORMAT
 from tensegrity_bench.evaluation.runner import CellJob, Runner, episode_seed
 from tensegrity_bench.evaluation.suites import Suite
 from tensegrity_bench.policy import Policy, PolicyError
+
+
+@contextlib.contextmanager
+def _one_torch_thread() -> Iterator[None]:
+    """Policies run on one torch thread in every process, this one included, for the block.
+
+    A batch's actions then do not depend on which process runs it (a multi-threaded reduction sums
+    in another order) nor on the caller's thread count; the caller's setting is restored after.
+    """
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def _policy_record(policy: Policy) -> dict[str, Any]:
@@ -55,7 +73,7 @@ def evaluate(
         jobs.append(CellJob(cell, seeds, obs_mode, {task: str(policies[task].path) for task in needed}))
 
     cells = []
-    with Runner(workers) as runner:
+    with _one_torch_thread(), Runner(workers) as runner:
         for index, (job, episodes) in enumerate(zip(jobs, runner.run_all(jobs, on_step), strict=True)):
             cell = job.cell
             values: dict[str, list[float]] = {}
