@@ -71,6 +71,8 @@ def learning_curves(runs: Sequence[Path], out: Path) -> Path:
     groups: dict[tuple[str, str], list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
     for run in runs:
         config, steps, wall, ret = _curve(run)
+        if len(steps) == 0:
+            raise ValueError(f"{run} has no finished episode yet")
         label = f"g-sac-{config['layers']}" if config["algo"] == "g-sac" else config["algo"]
         groups.setdefault((config["task"], label), []).append((steps, wall, ret))
     tasks = sorted({task for task, _ in groups})

@@ -33,6 +33,13 @@ def test_every_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -
     shutil.copytree(run, seed1)
     assert run_cli(["plot", "curves", str(run), str(seed1), "--out", str(tmp_path / "c2.png")], monkeypatch) == 0
     assert _png(tmp_path / "c2.png")
+    empty = tmp_path / "empty"  # a run killed before its first episode ended
+    shutil.copytree(run, empty)
+    header = (empty / "curve.csv").read_text().splitlines()[0]
+    (empty / "curve.csv").write_text(header + "\n")
+    capsys.readouterr()
+    assert run_cli(["plot", "curves", str(empty), "--out", str(tmp_path / "bad.png")], monkeypatch) == 2
+    assert "has no finished episode yet" in capsys.readouterr().err
 
     nominal = tmp_path / "nominal.json"
     assert run_cli(["eval", str(NOMINAL), "--suite", "nominal", "--quick", "--out", str(nominal)], monkeypatch) == 0

@@ -39,8 +39,8 @@ def curves(
     check_writable_dir(out.parent, "--out")
     try:
         typer.echo(f"wrote {learning_curves(runs, out)}")
-    except ValueError as err:  # seeds of one algo whose curves do not overlap
-        raise UserError(f"cannot draw {', '.join(map(str, runs))}: {err}") from None
+    except ValueError as err:  # a run with no episode yet, or seeds whose curves do not overlap
+        raise UserError(f"cannot draw the learning curves: {err}") from None
 
 
 @app.command("nominal")
