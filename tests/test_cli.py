@@ -108,6 +108,23 @@ def test_bench_env_prints_ratio_json(monkeypatch: pytest.MonkeyPatch, capsys) ->
     assert capsys.readouterr().err.startswith("error: --env must be one of")
 
 
+def test_bench_prints_every_figure(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    """Every side of `tbench bench` runs (a warm-up just past the first update, 2 timed steps)."""
+    import json
+
+    from tensegrity_bench.bench import training
+
+    monkeypatch.setattr(training, "WARMUP_STEPS", 257)
+    monkeypatch.setattr(training, "INFERENCE_SAMPLES", 20)
+    assert run_cli(["bench", "--steps", "2", "--threads", "1", "--json"], monkeypatch) == 0
+    out = json.loads(capsys.readouterr().out)
+    keys = ("gsac2_steps_per_s", "gsac2_naive_steps_per_s", "msac_steps_per_s", "sb3_sac_steps_per_s")
+    assert all(out[k] > 0 for k in (*keys, "inference_p50_us"))
+    assert out["machine"]["cores"] >= 1 and out["machine"]["cpu"]
+    assert run_cli(["bench", "--steps", "0"], monkeypatch) == 2
+    assert "--steps and --threads must be >= 1" in capsys.readouterr().err
+
+
 def test_bench_eval_prints_a_ratio(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     import json
 

@@ -17,8 +17,10 @@ import torch
 
 from tensegrity_bench.baselines.replay import ReplayBuffer
 from tensegrity_bench.baselines.sac import SACAgent, SACConfig, export
+from tensegrity_bench.bench import machine
 
 WARMUP_STEPS = 300
+INFERENCE_SAMPLES = 1000
 
 
 def _sac_steps_per_s(algo: str, steps: int, naive: bool = False, layers: int = 2) -> float:
@@ -66,7 +68,7 @@ def _sb3_sac_steps_per_s(steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def _inference_p50_us(samples: int = 1000) -> float:
+def _inference_p50_us() -> float:
     """p50 of one G-SAC-2 policy-file call on a single observation (what a robot runs per step)."""
     import tempfile
     from pathlib import Path
@@ -81,7 +83,7 @@ def _inference_p50_us(samples: int = 1000) -> float:
     obs, _ = env.reset(seed=0)
     batch = {k: v[None] for k, v in obs.items()}
     times = []
-    for k in range(samples + 50):
+    for k in range(INFERENCE_SAMPLES + 50):
         start = time.perf_counter()
         policy.act(batch)
         if k >= 50:
@@ -104,4 +106,5 @@ def measure(steps: int = 500, threads: int = 2) -> dict[str, Any]:
     out["gsac2_vs_naive"] = out["gsac2_steps_per_s"] / out["gsac2_naive_steps_per_s"]
     out["msac_vs_sb3_sac"] = out["msac_steps_per_s"] / out["sb3_sac_steps_per_s"]
     out["steps"], out["threads"] = steps, threads
+    out["machine"] = machine()
     return out

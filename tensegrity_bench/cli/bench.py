@@ -71,6 +71,8 @@ def bench(
     table.add_row("  ratio M-SAC / SB3 SAC", f"{result['msac_vs_sb3_sac']:.2f}x", ">= 3x")
     table.add_row("G-SAC-2 inference p50 (1 obs)", f"{result['inference_p50_us']:.0f} us", "<= 100 us")
     Console().print(table)
+    info = result["machine"]
+    typer.echo(f"machine: {info['cpu']}, {info['cores']} logical cores, {' '.join(info['isa']) or 'no AVX2'}")
 
 
 def bench_eval(
