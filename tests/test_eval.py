@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 from pathlib import Path
 
 import pytest
@@ -124,6 +125,29 @@ def test_results_do_not_depend_on_the_callers_torch_threads() -> None:
     finally:
         torch.set_num_threads(before)
     assert per_thread_count[0] == per_thread_count[1]
+
+
+def test_workers_fork_only_from_a_single_threaded_process(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from tensegrity_bench.evaluation import runner
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:  # another thread could hold a lock the forked child would inherit, held forever
+        assert runner.start_method() == "spawn"
+    finally:
+        stop.set()
+        other.join()
+    # `tbench eval` adds no thread of its own (its progress bar has no refresh thread) before the
+    # workers start, so on Linux they fork when nothing else runs beside it
+    threads_at_start = []
+    real = runner.start_method
+    monkeypatch.setattr(runner, "start_method", lambda: threads_at_start.append(threading.active_count()) or real())
+    before = threading.active_count()
+    path = str(write(tmp_path / "flat.pt", FlatPolicy()))
+    args = ["eval", path, "--suite", "nominal", "--quick", "--workers", "1", "--out", str(tmp_path / "r.json")]
+    assert run_cli(args, monkeypatch) == 0
+    assert threads_at_start == [before]
 
 
 def test_a_worker_that_dies_is_one_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

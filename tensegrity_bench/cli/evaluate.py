@@ -99,7 +99,7 @@ def eval_cmd(
     total = sum(c.episodes * c.steps for c in chosen.cells)
     console = Console()
     try:
-        with progress_bar(console, transient=True) as bar:
+        with progress_bar(console, transient=True, auto_refresh=False) as bar:  # no thread: workers fork
             job = bar.add_task(f"{chosen.name}: env steps", total=total)
             results = evaluate(
                 chosen,
@@ -107,7 +107,7 @@ def eval_cmd(
                 seed=seed,
                 workers=workers,
                 quick=quick,
-                on_step=lambda n: bar.advance(job, n),
+                on_step=lambda n: bar.update(job, advance=n, refresh=True),
             )
     except PolicyError as err:
         raise UserError(str(err)) from None

@@ -14,6 +14,7 @@ import contextlib
 import multiprocessing as mp
 import queue
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -28,10 +29,18 @@ from tensegrity_bench.evaluation.suites import Cell
 TURN_SIGN = {"turn-ccw": 1.0, "turn-cw": -1.0}
 PATH_STRIDE = 10  # control steps between the CoM samples a trajectory episode keeps (0.2 s)
 SHARDS = 2  # a cell's episodes always split into this many lockstep batches, whatever the process count
-# Linux forks the workers: they start in milliseconds with everything imported, where a spawned one
-# spends seconds importing torch and MuJoCo (measured: a 1-worker nominal eval 21.5 s forked vs 28.2 s
-# spawned). A forked worker runs torch on one thread, so no OpenMP pool is inherited in use.
-START_METHOD = "fork" if sys.platform == "linux" else "spawn"
+
+
+def start_method() -> str:
+    """How worker processes start: forked on Linux from a single-threaded process, else spawned.
+
+    A forked worker starts in milliseconds with everything imported, where a spawned one spends
+    seconds importing torch and MuJoCo (a 1-worker nominal eval: 21.5 s forked vs 28.2 s spawned).
+    Forking while another thread runs can leave the child holding a lock (stderr's, a logger's) that
+    no thread will ever release, so a process with other Python threads (a progress bar's refresh
+    thread, a Ray worker) spawns. A forked worker runs torch on one thread: no OpenMP pool in use.
+    """
+    return "fork" if sys.platform == "linux" and threading.active_count() == 1 else "spawn"
 
 
 def episode_seed(base: int, cell_index: int, episode: int) -> int:
@@ -285,7 +294,7 @@ class Runner:
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
-        ctx = mp.get_context(START_METHOD)
+        ctx = mp.get_context(start_method())
         self._claim = ctx.Value("q", 0)  # index of the next batch nobody has taken
         self._results = ctx.Queue()
         self._remotes = [_Remote(ctx, self._claim, self._results) for _ in range(workers)]
