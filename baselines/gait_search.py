@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 
 import numpy as np
 
-from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
+from tensegrity_bench.envs.tensegrity_env import EPISODE_STEPS, TensegrityEnv
 
 FREQ_RANGE = (0.1, 2.0)  # Hz, the gait's frequency
 TRAIN_SEEDS = (0, 1)  # episodes each candidate is scored on
@@ -35,13 +36,13 @@ def _gait(params: np.ndarray, n_act: int) -> tuple[float, np.ndarray, np.ndarray
     return freq, offset, amp, phase
 
 
-def rollout(env: TensegrityEnv, seed: int, actions: object) -> dict[str, float]:
+def rollout(env: TensegrityEnv, seed: int, actions: Callable[[float, int], np.ndarray]) -> dict[str, float]:
     """One episode under ``actions(t, step)``: return, yaw rate in the asked direction, CoM drift."""
     _, info = env.reset(seed=seed)
     start, yaw0 = info["com_xy"], info["yaw"]
     sign = 1.0 if env.task.name == "turn-ccw" else -1.0
     total, steps = 0.0, 0
-    for steps in range(1, 501):
+    for steps in range(1, EPISODE_STEPS + 1):
         _, reward, terminated, _, info = env.step(actions(steps * env.robot.control_dt, steps))
         total += reward
         if terminated:
