@@ -22,6 +22,7 @@ from collections.abc import Callable
 import numpy as np
 
 from tensegrity_bench.envs.tensegrity_env import EPISODE_STEPS, TensegrityEnv
+from tensegrity_bench.evaluation.metrics import turning_metrics
 
 FREQ_RANGE = (0.1, 2.0)  # Hz, the gait's frequency
 TRAIN_SEEDS = (0, 1)  # episodes each candidate is scored on
@@ -40,7 +41,6 @@ def rollout(env: TensegrityEnv, seed: int, actions: Callable[[float, int], np.nd
     """One episode under ``actions(t, step)``: return, yaw rate in the asked direction, CoM drift."""
     _, info = env.reset(seed=seed)
     start, yaw0 = info["com_xy"], info["yaw"]
-    sign = 1.0 if env.task.name == "turn-ccw" else -1.0
     total, steps = 0.0, 0
     for steps in range(1, EPISODE_STEPS + 1):
         _, reward, terminated, _, info = env.step(actions(steps * env.robot.control_dt, steps))
@@ -48,11 +48,8 @@ def rollout(env: TensegrityEnv, seed: int, actions: Callable[[float, int], np.nd
         if terminated:
             break
     seconds = steps * env.robot.control_dt
-    return {
-        "return": total,
-        "yaw_rate_deg_s": sign * math.degrees(info["yaw"] - yaw0) / seconds,
-        "drift_m": float(np.linalg.norm(info["com_xy"] - start)),
-    }
+    turning = turning_metrics(yaw0, info["yaw"], start, info["com_xy"], seconds, env.task.direction)
+    return {"return": total, "yaw_rate_deg_s": turning["yaw_rate_deg_s"], "drift_m": turning["com_drift"]}
 
 
 def score(env: TensegrityEnv, params: np.ndarray, seeds: tuple[int, ...]) -> list[dict[str, float]]:

@@ -16,7 +16,7 @@ import argparse
 import numpy as np
 import torch
 
-from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
+from tensegrity_bench.envs.tensegrity_env import EPISODE_STEPS, TensegrityEnv
 from tensegrity_bench.policy import Policy
 
 EPISODES = 5
@@ -28,14 +28,13 @@ def _batch(obs: object) -> object:
 
 def terms(path: str) -> dict[str, float]:
     """Mean per-episode reward terms of one policy file on its own task (``random:TASK``: uniform actions)."""
-    policy = None if path.startswith("random:") else Policy(path)
-    task = path.removeprefix("random:") if policy is None else policy.meta.task
-    env = (
-        TensegrityEnv(task=task, bars=3)
-        if policy is None
-        else TensegrityEnv(task=task, bars=policy.meta.bars, obs_mode=policy.meta.obs_mode)
-    )
-    if policy is not None:
+    if path.startswith("random:"):
+        policy, task = None, path.removeprefix("random:")
+        env = TensegrityEnv(task=task, bars=3)
+    else:
+        policy = Policy(path)
+        task = policy.meta.task
+        env = TensegrityEnv(task=task, bars=policy.meta.bars, obs_mode=policy.meta.obs_mode)
         policy.bind(env)
     rng = np.random.default_rng(0)
     sign = {"turn-ccw": 1.0, "turn-cw": -1.0}.get(task, 0.0)
@@ -43,7 +42,7 @@ def terms(path: str) -> dict[str, float]:
     for seed in range(100, 100 + EPISODES):
         obs, info = env.reset(seed=seed)
         yaw0, task_sum, ctrl_sum = info["yaw"], 0.0, 0.0
-        for _ in range(500):  # the registered 10-s episode
+        for _ in range(EPISODE_STEPS):  # the registered 10-s episode
             if policy is None:
                 action = rng.uniform(-1.0, 1.0, env.action_space.shape).astype(np.float32)
             else:
