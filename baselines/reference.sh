@@ -41,8 +41,10 @@ for seed in 0 1 2; do
     run "ppo-$task-3bar-s$seed" --algo ppo --task "$task" --seed "$seed"
   done
 done
-for layers in 1 3; do
-  run "g-sac-$layers-tracking-3bar-s0" --algo g-sac --layers "$layers" --task tracking --seed 0
+for seed in 0 1 2; do  # depth ablation (G-SAC-2 is in the grid above)
+  for layers in 1 3; do
+    run "g-sac-$layers-tracking-3bar-s$seed" --algo g-sac --layers "$layers" --task tracking --seed "$seed"
+  done
 done
 # Budget probe: does G-SAC-2 learn turning given 10x the budget? (100k learns tracking only; see
 # results/README.md.) Run it on its own core beside the grid: bash baselines/reference.sh '*-1m'
