@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from tensegrity_bench.envs.tensegrity_env import EPISODE_STEPS, TensegrityEnv
+from tensegrity_bench.evaluation.runner import TURN_SIGN
 from tensegrity_bench.policy import Policy
 
 EPISODES = 5
@@ -37,7 +38,7 @@ def terms(path: str) -> dict[str, float]:
         env = TensegrityEnv(task=task, bars=policy.meta.bars, obs_mode=policy.meta.obs_mode)
         policy.bind(env)
     rng = np.random.default_rng(0)
-    sign = {"turn-ccw": 1.0, "turn-cw": -1.0}.get(task, 0.0)
+    sign = TURN_SIGN.get(task, 0.0)  # 0 for tracking: no yaw term
     rows = []
     for seed in range(100, 100 + EPISODES):
         obs, info = env.reset(seed=seed)
