@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -108,34 +108,98 @@ def _label(results: dict[str, Any]) -> str:
     return str(meta.get("algo") or meta.get("name"))
 
 
+def _policy_sha(results: dict[str, Any], task: str) -> str:
+    """The sha256 of the policy that ran ``task`` in these results (one per primitive, or the only one)."""
+    primitive = (results.get("primitives") or {}).get(task) or results["policy"]
+    return str(primitive["sha256"])
+
+
+def seed_summary(
+    results: Sequence[dict[str, Any]], metric: str, key: Callable[[dict[str, Any]], Any]
+) -> dict[str, dict[Any, tuple[float, float, float, int]]]:
+    """Per policy label and cell key: (mean, low, high, policies) of ``metric`` over distinct policies.
+
+    Results of one label (the algo) from different policy files are seeds: the mean is over their
+    cell means and low/high their min and max, as the learning curves' band. A label with a single
+    policy keeps the cell's own 95 % bootstrap interval over episodes. ``key(cell)`` names a cell
+    (None skips it); the same policy in two results files counts once.
+    """
+    samples: dict[str, dict[Any, dict[str, dict[str, float]]]] = {}
+    for res in results:
+        for cell in _cells(res):
+            k = key(cell)
+            if k is not None and metric in cell["metrics"]:
+                by_policy = samples.setdefault(_label(res), {}).setdefault(k, {})
+                by_policy[_policy_sha(res, cell["task"])] = cell["metrics"][metric]
+    summary: dict[str, dict[Any, tuple[float, float, float, int]]] = {}
+    for label, cells in samples.items():
+        summary[label] = {}
+        for k, by_policy in cells.items():
+            values = list(by_policy.values())
+            if len(values) == 1:
+                summary[label][k] = (values[0]["mean"], values[0]["ci_low"], values[0]["ci_high"], 1)
+            else:
+                means = [v["mean"] for v in values]
+                summary[label][k] = (float(np.mean(means)), min(means), max(means), len(means))
+    return summary
+
+
+def _legend(label: str, points: Sequence[tuple[float, float, float, int]]) -> str:
+    counts = sorted({n for *_, n in points})
+    if counts == [1]:
+        return label
+    seeds = str(counts[0]) if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+    return f"{label} ({seeds} seeds)"
+
+
+def _bars_title(*summaries: dict[str, dict[Any, tuple[float, float, float, int]]]) -> str:
+    """The legend title that says what the error bars are."""
+    counts = {n for summary in summaries for cells in summary.values() for *_, n in cells.values()}
+    if counts == {1}:
+        return "bars: 95 % CI over episodes"
+    return "bars: min-max over seeds" if 1 not in counts else "bars: seed min-max (1 seed: 95 % CI)"
+
+
+def _errorbar(ax: Any, x: Any, points: Sequence[tuple[float, float, float, int]], **kwargs: Any) -> None:
+    means = np.array([p[0] for p in points])
+    low, high = means - [p[1] for p in points], np.array([p[2] for p in points]) - means
+    ax.errorbar(x, means, yerr=[low, high], capsize=3, **kwargs)
+
+
 def tracking_and_turning(results: Sequence[dict[str, Any]], out: Path) -> Path:
-    """Paper Fig. 5: tracking dispersion per waypoint offset, yaw rates of both turns, per policy."""
+    """Paper Fig. 5: tracking dispersion per waypoint offset and yaw rates of both turns, per algo.
+
+    Several results of one algo are its seeds: their mean with the min-max over seeds (see
+    :func:`seed_summary`); a single one is drawn with its 95 % interval over episodes.
+    """
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.5))
-    for k, res in enumerate(results):
-        name = _label(res)
-        tracking = [c for c in _cells(res) if c["task"] == "tracking" and c["offset_deg"] is not None]
-        offsets = [c["offset_deg"] for c in tracking]
-        m = [c["metrics"]["rms_final_distance"] for c in tracking]
-        a.errorbar(
-            np.asarray(offsets) + 1.5 * k,
-            [x["mean"] for x in m],
-            yerr=[[x["mean"] - x["ci_low"] for x in m], [x["ci_high"] - x["mean"] for x in m]],
-            fmt="o-",
-            capsize=3,
-            label=name,
-        )
-        turns = [c for c in _cells(res) if c["task"] in ("turn-ccw", "turn-cw")]
-        b.bar(
-            np.arange(len(turns)) + 0.35 * k,
-            [c["metrics"]["yaw_rate_deg_s"]["mean"] for c in turns],
-            width=0.35,
-            label=name,
-        )
-        b.set_xticks(np.arange(len(turns)) + 0.175 * (len(results) - 1), [c["task"] for c in turns])
+    dispersion = seed_summary(
+        results, "rms_final_distance", lambda c: c["offset_deg"] if c["task"] == "tracking" else None
+    )
+    turning = seed_summary(
+        results, "yaw_rate_deg_s", lambda c: c["task"] if c["task"] in ("turn-ccw", "turn-cw") else None
+    )
+    labels = list(dict.fromkeys([*dispersion, *turning]))
+    turns = [t for t in ("turn-ccw", "turn-cw") if any(t in v for v in turning.values())]
+    width = 0.8 / max(len(labels), 1)
+    for k, label in enumerate(labels):
+        offsets = sorted(dispersion.get(label, {}))
+        if offsets:
+            points = [dispersion[label][o] for o in offsets]
+            _errorbar(a, np.asarray(offsets) + 1.5 * k, points, fmt="o-", color=f"C{k}", label=_legend(label, points))
+        present = [t for t in turns if t in turning.get(label, {})]
+        if present:
+            points = [turning[label][t] for t in present]
+            x = np.array([turns.index(t) for t in present]) + width * k
+            b.bar(x, [p[0] for p in points], width=width, color=f"C{k}", alpha=0.8, label=_legend(label, points))
+            _errorbar(b, x, points, fmt="none", ecolor="k")
+    b.set_xticks(np.arange(len(turns)) + width * (len(labels) - 1) / 2, turns)
+    b.axhline(0.0, color="k", lw=0.6)
     a.set(xlabel="waypoint offset [deg]", ylabel="RMS final distance to target [m]")
     b.set(ylabel="yaw rate in the asked direction [deg/s]")
-    a.legend(fontsize=8)
-    b.legend(fontsize=8)
+    title = _bars_title(dispersion, turning)
+    a.legend(fontsize=8, title=title, title_fontsize=8)
+    b.legend(fontsize=8, title=title, title_fontsize=8)
     return _save(fig, out)
 
 
@@ -156,30 +220,39 @@ def cross_morphology(results: dict[str, Any], out: Path) -> Path:
 
 
 def robustness(results: Sequence[dict[str, Any]], out: Path) -> Path:
-    """Paper Fig. 8: tracking approach and turning yaw rate per perturbation level, one colour per policy."""
+    """Paper Fig. 8: tracking approach and turning yaw rate per perturbation level, one colour per algo.
+
+    Seeds of one algo are drawn as their mean with the min-max over seeds (see :func:`seed_summary`).
+    """
     families = sorted({c["perturbation"] for res in results for c in _cells(res)})
     fig, axes = plt.subplots(2, len(families), figsize=(3.2 * len(families), 6), squeeze=False)
     rows = ((("tracking",), "approach"), (("turn-ccw", "turn-cw"), "yaw_rate_deg_s"))
-    for k, res in enumerate(results):
+    titles = []
+    for row, (tasks, metric) in enumerate(rows):
+        summary = seed_summary(
+            results,
+            metric,
+            lambda c, tasks=tasks: (
+                (c["perturbation"], json.dumps(c["level"]), c["task"]) if c["task"] in tasks else None
+            ),
+        )
+        titles.append(_bars_title(summary))
         for col, family in enumerate(families):
-            cells = [c for c in _cells(res) if c["perturbation"] == family]
-            levels = sorted({json.dumps(c["level"]) for c in cells}, key=lambda s: json.loads(s))
-            x = np.arange(len(levels)) + 0.1 * k
-            for row, (tasks, metric) in enumerate(rows):
+            ax = axes[row, col]
+            levels = sorted({lv for cells in summary.values() for fam, lv, _ in cells if fam == family}, key=json.loads)
+            for k, (label, cells) in enumerate(summary.items()):
+                x = np.arange(len(levels)) + 0.1 * k
                 for style, task in zip(("o-", "s--"), tasks, strict=False):
-                    by_level = {json.dumps(c["level"]): c["metrics"][metric] for c in cells if c["task"] == task}
-                    means = [by_level[lv]["mean"] for lv in levels]
-                    low = [by_level[lv]["mean"] - by_level[lv]["ci_low"] for lv in levels]
-                    high = [by_level[lv]["ci_high"] - by_level[lv]["mean"] for lv in levels]
-                    label = f"{_label(res)} {task}"
-                    axes[row, col].errorbar(
-                        x, means, yerr=[low, high], fmt=style, color=f"C{k}", capsize=3, label=label
-                    )
-                axes[row, col].set_xticks(x - 0.1 * k, [str(json.loads(lv)) for lv in levels], rotation=45, fontsize=7)
-                axes[row, col].set(ylabel=metric if col == 0 else None)
+                    points = [cells[(family, lv, task)] for lv in levels if (family, lv, task) in cells]
+                    if points:
+                        xs = [x[i] for i, lv in enumerate(levels) if (family, lv, task) in cells]
+                        name = f"{_legend(label, points)} {task}"
+                        _errorbar(ax, xs, points, fmt=style, color=f"C{k}", label=name)
+            ax.set_xticks(np.arange(len(levels)), [str(json.loads(lv)) for lv in levels], rotation=45, fontsize=7)
+            ax.set(ylabel=metric if col == 0 else None)
             axes[0, col].set_title(family)
     for row in range(2):
-        axes[row, 0].legend(fontsize=7)
+        axes[row, 0].legend(fontsize=7, title=titles[row], title_fontsize=7)
     return _save(fig, out)
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tensegrity_bench.plots import seed_band
+from tensegrity_bench.plots import seed_band, seed_summary
 
 from .test_cli import run_cli
 from .test_eval import EdgePolicy, write
@@ -94,3 +94,27 @@ def test_seed_band_on_known_curves() -> None:
     np.testing.assert_allclose(band["wall"], [2.5, 6.25, 10.0])  # mean of 5/0, 7.5/5, 10/10
     with pytest.raises(ValueError, match="share no range"):
         seed_band([(np.array([0.0, 1.0]),) * 3, (np.array([2.0, 3.0]),) * 3])
+
+
+def _result(algo: str, sha: str, means: dict[str, float]) -> dict:
+    cells = [
+        {"task": task, "metrics": {"m": {"mean": mean, "ci_low": mean - 1.0, "ci_high": mean + 2.0}}}
+        for task, mean in means.items()
+    ]
+    return {"policy": {"sha256": sha, "metadata": {"algo": algo}}, "cells": cells}
+
+
+def test_seed_summary_on_a_known_case() -> None:
+    results = [
+        _result("a", "s0", {"tracking": 1.0, "turn-ccw": 5.0}),
+        _result("a", "s1", {"tracking": 3.0}),
+        _result("a", "s0", {"tracking": 1.0}),  # the same policy in a second file counts once
+        _result("b", "t0", {"tracking": 7.0}),
+    ]
+    results[1]["primitives"] = {"tracking": {"sha256": "s1"}, "turn-ccw": {"sha256": "s1-ccw"}}
+    summary = seed_summary(results, "m", lambda c: c["task"])
+    assert summary["a"]["tracking"] == (2.0, 1.0, 3.0, 2)  # mean of the seed means, their min and max
+    assert summary["a"]["turn-ccw"] == (5.0, 4.0, 7.0, 1)  # one policy: its own interval over episodes
+    assert summary["b"] == {"tracking": (7.0, 6.0, 9.0, 1)}
+    assert seed_summary(results, "m", lambda c: None) == {}
+    assert seed_summary(results, "other", lambda c: c["task"]) == {}
