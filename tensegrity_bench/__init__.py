@@ -16,3 +16,6 @@ except PackageNotFoundError:  # running from a source tree without an install
     __version__ = "0.0.0+source"
 
 from tensegrity_bench import envs as _envs  # noqa: F401  (registers the gymnasium ids)
+from tensegrity_bench.plugins import load_plugins as _load_plugins
+
+_load_plugins()  # user packages' registrations (see tensegrity_bench.plugins), after ours

@@ -11,16 +11,14 @@ from __future__ import annotations
 import functools
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from tensegrity_bench.envs import ENV_IDS
+from tensegrity_bench.envs import TASKS, make
 from tensegrity_bench.envs.tasks import TASK_DIM
 
 LOCAL_OBS_DIM = 12 + 1 + TASK_DIM
-_ID_OF_TASK = {task: env_id for env_id, task in ENV_IDS.items()}
 
 
 class TensegrityParallelEnv(ParallelEnv):
@@ -29,9 +27,9 @@ class TensegrityParallelEnv(ParallelEnv):
     metadata = {"name": "tbench_parallel_v0", "render_modes": ["rgb_array"]}  # noqa: RUF012 (pettingzoo's API)
 
     def __init__(self, task: str = "tracking", bars: int = 3, render_mode: str | None = None) -> None:
-        if task not in _ID_OF_TASK:
-            raise ValueError(f"unknown task {task!r}; known: {', '.join(sorted(_ID_OF_TASK))}")
-        self._env = gym.make(_ID_OF_TASK[task], bars=bars, obs_mode="flat", render_mode=render_mode)
+        if task not in TASKS:
+            raise ValueError(f"unknown task {task!r}; known: {', '.join(sorted(TASKS))}")
+        self._env = make(task, bars=bars, obs_mode="flat", render_mode=render_mode)
         self.render_mode = render_mode
         inner = self._env.unwrapped
         self._robot = inner.robot

@@ -187,7 +187,7 @@ def test_export_helpers_for_sb3_and_plain_modules(tmp_path: Path) -> None:
     ("args", "needle"),
     [
         (["--algo", "dqn"], "--algo must be one of"),
-        (["--task", "swim"], "--task must be one of"),
+        (["--task", "swim"], "--task must be a registered task"),
         (["--layers", "4"], "--layers must be 1, 2 or 3"),
         (["--steps", "0"], "--steps must be >= 1"),
         (["--resume", "/nonexistent/run"], "no such directory"),

@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
@@ -25,10 +24,9 @@ from tensegrity_bench.baselines import rundir
 from tensegrity_bench.baselines.graph_batch import GraphFeaturizer
 from tensegrity_bench.baselines.networks import GraphActor, GraphPlan, MLPActor, TwinCritic
 from tensegrity_bench.baselines.replay import ReplayBuffer
-from tensegrity_bench.envs import ENV_IDS
+from tensegrity_bench.envs import make
 from tensegrity_bench.policy import PolicyMeta, save_policy
 
-TASK_IDS = {task: env_id for env_id, task in ENV_IDS.items()}
 LOG_2 = math.log(2.0)
 
 
@@ -231,8 +229,8 @@ def train(
     """
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    env = gym.make(TASK_IDS[config.task], bars=config.bars)
-    eval_env = gym.make(TASK_IDS[config.task], bars=config.bars)
+    env = make(config.task, bars=config.bars)
+    eval_env = make(config.task, bars=config.bars)
     agent = SACAgent(config, env)
     buffer = ReplayBuffer(
         min(config.buffer_size, config.steps), *env.observation_space.shape, env.action_space.shape[0]

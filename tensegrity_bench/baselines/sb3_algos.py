@@ -19,7 +19,8 @@ import torch
 
 from tensegrity_bench import __version__
 from tensegrity_bench.baselines import rundir
-from tensegrity_bench.baselines.sac import TASK_IDS, _episode_seed
+from tensegrity_bench.baselines.sac import _episode_seed
+from tensegrity_bench.envs import make
 from tensegrity_bench.policy import export_sb3
 
 
@@ -73,8 +74,8 @@ def train_sb3(config: SB3Config, run: Path, resume: bool = False, on_progress: A
     from stable_baselines3.common.callbacks import BaseCallback
 
     torch.set_num_threads(config.threads)
-    env = gym.make(TASK_IDS[config.task], bars=config.bars)
-    eval_env = gym.make(TASK_IDS[config.task], bars=config.bars)
+    env = make(config.task, bars=config.bars)
+    eval_env = make(config.task, bars=config.bars)
     cls = PPO if config.algo == "ppo" else TD3
     ckpt = run / "checkpoint"
     if resume:

@@ -21,7 +21,7 @@ TRAJECTORY_HEADLINE = ("waypoints_reached", "path_deviation", "return")
 
 
 def _parse_policies(main: Path | None, extra: list[str]) -> dict[str, Path]:
-    from tensegrity_bench.evaluation.suites import TASKS
+    from tensegrity_bench.envs import TASKS
 
     out: dict[str, Path] = {}
     for item in extra:
@@ -135,7 +135,8 @@ def _print_table(console: Console, results: dict) -> None:
 
 
 def info() -> None:
-    """List the registered tasks, perturbations (with levels) and suites."""
+    """List the registered tasks, perturbations (with levels), suites and plugins."""
+    from tensegrity_bench import plugins
     from tensegrity_bench.envs import ENV_IDS, TASKS
     from tensegrity_bench.evaluation.suites import SUITES, get_suite
     from tensegrity_bench.perturbations import PERTURBATIONS
@@ -146,7 +147,7 @@ def info() -> None:
     tasks.add_column("gymnasium id")
     ids = {task: env_id for env_id, task in ENV_IDS.items()}
     for name in TASKS:
-        tasks.add_row(name, ids.get(name, "(user task: TensegrityEnv(task=...))"))
+        tasks.add_row(name, ids.get(name, "(user task: tensegrity_bench.envs.make(name))"))
     console.print(tasks)
     perts = Table(title="perturbations")
     for col in ("name", "levels", "unit", "what"):
@@ -161,3 +162,12 @@ def info() -> None:
         s = get_suite(name)
         suites.add_row(s.name, str(s.version), str(len(s.cells)), str(sum(c.episodes for c in s.cells)), s.description)
     console.print(suites)
+    if plugins.LOADED or plugins.FAILED:
+        table = Table(title=f"plugins (entry points {plugins.GROUP!r}, ${plugins.ENV_VAR})")
+        for col in ("name", "module", "status"):
+            table.add_column(col)
+        for name, module in plugins.LOADED.items():
+            table.add_row(name, module, "loaded")
+        for name, why in plugins.FAILED.items():
+            table.add_row(name, "", f"failed: {why}")
+        console.print(table)

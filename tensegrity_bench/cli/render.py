@@ -12,10 +12,9 @@ import typer
 
 from tensegrity_bench.atomic import atomic_path
 from tensegrity_bench.cli.errors import UserError
-from tensegrity_bench.envs import ENV_IDS
+from tensegrity_bench.envs import TASKS, make
 from tensegrity_bench.generator.spec import MAX_BARS, MIN_BARS
 
-TASK_IDS = {task: env_id for env_id, task in ENV_IDS.items()}
 VIDEO_FPS = 25  # every second control step of the 50 Hz env
 
 
@@ -47,7 +46,7 @@ def rollout(
     out: Annotated[Path, typer.Option("--out", "-o", help="Video file: .gif, or .mp4 with the [video] extra.")] = Path(
         "rollout.gif"
     ),
-    task: Annotated[str, typer.Option(help=f"One of {', '.join(TASK_IDS)}.")] = "tracking",
+    task: Annotated[str, typer.Option(help="A registered task (`tbench info` lists them).")] = "tracking",
     bars: Annotated[int, typer.Option(help=f"Number of rods, {MIN_BARS}-{MAX_BARS}.")] = 3,
     policy: Annotated[str, typer.Option(help="'nominal' (hold the nominal lengths) or 'random'.")] = "nominal",
     seconds: Annotated[float, typer.Option(help="Episode length to record, s.")] = 4.0,
@@ -56,8 +55,8 @@ def rollout(
     height: Annotated[int, typer.Option(help="Frame height, px.")] = 360,
 ) -> None:
     """Record one episode from the tracking camera into a GIF or MP4."""
-    if task not in TASK_IDS:
-        raise UserError(f"--task must be one of {', '.join(TASK_IDS)}, got {task!r}")
+    if task not in TASKS:
+        raise UserError(f"--task must be one of {', '.join(TASKS)}, got {task!r}")
     if not MIN_BARS <= bars <= MAX_BARS:
         raise UserError(f"--bars must be a whole number from {MIN_BARS} to {MAX_BARS}, got {bars}")
     if policy not in ("nominal", "random"):
@@ -77,10 +76,9 @@ def rollout(
     if not out.parent.is_dir():
         raise UserError(f"--out directory {out.parent} does not exist")
 
-    import gymnasium as gym
     import imageio.v3 as iio
 
-    env = gym.make(TASK_IDS[task], bars=bars, render_mode="rgb_array", width=width, height=height)
+    env = make(task, bars=bars, render_mode="rgb_array", width=width, height=height)
     env.reset(seed=seed)
     env.action_space.seed(seed)
     robot = env.unwrapped.robot

@@ -11,13 +11,14 @@ from tensegrity_bench.cli.errors import UserError, check_writable_dir
 from tensegrity_bench.cli.progress import progress_bar
 
 ALGOS = ("g-sac", "m-sac", "ppo", "td3")
-TASKS = ("tracking", "turn-ccw", "turn-cw")
 
 
 def train(
     algo: Annotated[str, typer.Option(help=f"One of {', '.join(ALGOS)}.")] = "g-sac",
     layers: Annotated[int, typer.Option(help="G-SAC message-passing layers: 1, 2 or 3.")] = 2,
-    task: Annotated[str, typer.Option(help=f"One of {', '.join(TASKS)}.")] = "tracking",
+    task: Annotated[
+        str, typer.Option(help="A registered task: tracking, turn-ccw, turn-cw or a plugin's (`tbench info`).")
+    ] = "tracking",
     bars: Annotated[int, typer.Option(help="Morphology to train on (3-12).")] = 3,
     steps: Annotated[int, typer.Option(help="Env steps in total.")] = 100_000,
     seed: Annotated[int, typer.Option(help="Seed of torch, numpy and every episode.")] = 0,
@@ -33,6 +34,7 @@ def train(
     from tensegrity_bench.baselines.sac import SACConfig
     from tensegrity_bench.baselines.sac import train as train_sac
     from tensegrity_bench.baselines.sb3_algos import SB3Config, train_sb3
+    from tensegrity_bench.envs import TASKS
 
     if resume is not None:
         try:
@@ -45,11 +47,16 @@ def train(
         known = set(cls.__dataclass_fields__)
         config = cls(**{k: v for k, v in raw.items() if k in known})
         run = resume
+        if config.task not in TASKS:
+            raise UserError(
+                f"--resume {resume}: its task {config.task!r} is not registered (a plugin's task needs the plugin:"
+                " install it, or set TBENCH_PLUGINS)"
+            )
     else:
         if algo not in ALGOS:
             raise UserError(f"--algo must be one of {', '.join(ALGOS)}, got {algo!r}")
         if task not in TASKS:
-            raise UserError(f"--task must be one of {', '.join(TASKS)}, got {task!r}")
+            raise UserError(f"--task must be a registered task ({', '.join(TASKS)}), got {task!r}")
         if layers not in (1, 2, 3):
             raise UserError(f"--layers must be 1, 2 or 3, got {layers}")
         if not 3 <= bars <= 12:

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from tensegrity_bench.envs.tasks import TASK_DIM
+from tensegrity_bench.envs.tasks import TASK_DIM, Tracking, Turning
 from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
 from tensegrity_bench.evaluation import metrics, trajectory
 from tensegrity_bench.evaluation.suites import Cell
@@ -135,12 +135,11 @@ class Episode:
             values["waypoints_reached"] = self.next_waypoint / len(self.waypoints)
             values["path_deviation"] = trajectory.path_deviation(path, reference)
             values["duration_s"] = seconds
-        elif self.cell.task == "tracking":
+        elif isinstance(self.env.task, Tracking):  # a user task subclassing a primitive gets its metrics
             values.update(metrics.tracking_metrics(path, self.start, self.target))
-        else:
-            values.update(
-                metrics.turning_metrics(self.yaw0, self.yaw, self.start, path[-1], seconds, TURN_SIGN[self.cell.task])
-            )
+        elif isinstance(self.env.task, Turning):
+            sign = self.env.task.direction
+            values.update(metrics.turning_metrics(self.yaw0, self.yaw, self.start, path[-1], seconds, sign))
         out = {"seed": self.seed, "steps": self.steps, "flags": self.flags, "metrics": values}
         if self.waypoints is not None:  # the trajectory figure draws these, in the start frame
             c, s = np.cos(-self.yaw0), np.sin(-self.yaw0)
