@@ -104,3 +104,34 @@ def test_tbench_plugins_names_a_file_and_a_broken_plugin_is_one_warning(tmp_path
         "tensegrity_bench plugin 'broken.py' (broken.py) failed to import: "
         "ImportError: needs a package that is not installed"
     ]
+
+
+PROBE_CHECK = """
+import math
+import numpy as np
+from tensegrity_bench.envs import make
+
+for probe, task in (("turn-ccw-deg", "turn-ccw"), ("turn-cw-deg", "turn-cw")):
+    a, b = make(probe, bars=3).unwrapped, make(task, bars=3).unwrapped
+    a.reset(seed=1)
+    b.reset(seed=1)
+    for action in np.random.default_rng(0).uniform(-1, 1, (30, 6)).astype(np.float32):
+        yaw = b._yaw
+        _, ra, _, _, ia = a.step(action)
+        _, rb, _, _, ib = b.step(action)
+        assert np.array_equal(ia["com_xy"], ib["com_xy"])  # the same physics and episode
+        turned = b.task.direction * (ib["yaw"] - yaw)
+        assert math.isclose(ia["reward_task"], ib["reward_task"] + (math.degrees(1.0) - 1.0) * turned, abs_tol=1e-9)
+        assert ia["reward_ctrl"] == ib["reward_ctrl"]
+print("ok")
+"""
+
+
+def test_the_turn_probe_scales_only_the_yaw_term(tmp_path: Path) -> None:
+    environ = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    environ["TBENCH_PLUGINS"] = str(ROOT / "baselines" / "turn_probe.py")
+    run = subprocess.run(
+        [sys.executable, "-c", PROBE_CHECK], cwd=tmp_path, env=environ, capture_output=True, text=True, timeout=300
+    )
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "ok"
