@@ -2,8 +2,10 @@
 
     .venv/bin/python baselines/reward_terms.py baselines/runs/g-sac-2-turn-ccw-3bar-s0/policy.pt [...]
     .venv/bin/python baselines/reward_terms.py random:turn-ccw     # uniform random actions, 3 bars
+    .venv/bin/python baselines/reward_terms.py --task turn-ccw runs/g-sac-2-turn-ccw-deg-3bar-s0/policy.pt
 
-Runs 5 deterministic episodes (seeds 100-104) of each policy on its own task and 3-bar prism and
+Runs 5 deterministic episodes (seeds 100-104) of each policy on its own task (or ``--task``) and
+its 3-bar prism and
 prints the mean of each term per episode: for turning, reward_task = yaw term d (psi_T - psi_0)
 (rad) + drift potential change; reward_ctrl is the paper's control cost; the return is
 reward_task - reward_ctrl summed over the episode.
@@ -16,8 +18,8 @@ import argparse
 import numpy as np
 import torch
 
+from tensegrity_bench.envs.tasks import Turning
 from tensegrity_bench.envs.tensegrity_env import EPISODE_STEPS, TensegrityEnv
-from tensegrity_bench.evaluation.runner import TURN_SIGN
 from tensegrity_bench.policy import Policy
 
 EPISODES = 5
@@ -27,18 +29,17 @@ def _batch(obs: object) -> object:
     return {k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else obs[None]  # type: ignore[union-attr]
 
 
-def terms(path: str) -> dict[str, float]:
-    """Mean per-episode reward terms of one policy file on its own task (``random:TASK``: uniform actions)."""
+def terms(path: str, task: str | None = None) -> dict[str, float]:
+    """Mean per-episode reward terms of a policy file on ``task`` (default: its own; ``random:TASK``: uniform)."""
     if path.startswith("random:"):
-        policy, task = None, path.removeprefix("random:")
+        policy, task = None, task or path.removeprefix("random:")
         env = TensegrityEnv(task=task, bars=3)
     else:
         policy = Policy(path)
-        task = policy.meta.task
-        env = TensegrityEnv(task=task, bars=policy.meta.bars, obs_mode=policy.meta.obs_mode)
+        env = TensegrityEnv(task=task or policy.meta.task, bars=policy.meta.bars, obs_mode=policy.meta.obs_mode)
         policy.bind(env)
     rng = np.random.default_rng(0)
-    sign = TURN_SIGN.get(task, 0.0)  # 0 for tracking: no yaw term
+    sign = env.task.direction if isinstance(env.task, Turning) else 0.0  # 0 for tracking: no yaw term
     rows = []
     for seed in range(100, 100 + EPISODES):
         obs, info = env.reset(seed=seed)
@@ -64,11 +65,12 @@ def terms(path: str) -> dict[str, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("policies", nargs="+")
+    parser.add_argument("--task", help="score on this task instead of each policy's own (e.g. a probe's policy)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     for path in args.policies:
         try:
-            row = terms(path)
+            row = terms(path, args.task)
         except ValueError as err:  # PolicyError, unknown task: one line, nothing else printed for it
             parser.error(str(err))
         print(path, " ".join(f"{k} {v:.2f}" for k, v in row.items()), flush=True)
