@@ -49,3 +49,7 @@ done
 # Budget probe: does G-SAC-2 learn turning given 10x the budget? (100k learns tracking only; see
 # results/README.md.) Run it on its own core beside the grid: bash baselines/reference.sh '*-1m'
 STEPS=1000000 run "g-sac-2-turn-ccw-3bar-s0-1m" --algo g-sac --layers 2 --task turn-ccw --seed 0
+# Reward-scale probe: turning with the yaw term in degrees (the plugin baselines/turn_probe.py), 100k
+# steps; scored on the real turning tasks (results/README.md, "Turning at 100k"): bash baselines/reference.sh '*-deg-*'
+TBENCH_PLUGINS=baselines/turn_probe.py run "g-sac-2-turn-ccw-deg-3bar-s0" --algo g-sac --layers 2 --task turn-ccw-deg --seed 0
+TBENCH_PLUGINS=baselines/turn_probe.py run "g-sac-2-turn-cw-deg-3bar-s0" --algo g-sac --layers 2 --task turn-cw-deg --seed 0
