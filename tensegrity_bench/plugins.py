@@ -8,9 +8,9 @@ Declare the module in the entry-point group ``tensegrity_bench.plugins`` of your
 and ``import tensegrity_bench`` imports it, once per process, so its ``register_*`` calls run in
 every process that uses the suite: a ``tbench`` command, its eval workers, a Ray sweep's workers.
 ``TBENCH_PLUGINS`` (comma-separated module names or ``.py`` files) adds modules without packaging
-them, e.g. ``TBENCH_PLUGINS=my_tasks.py tbench train --task my-task``; worker processes inherit
-it. A plugin that fails to import is named in one logged warning and skipped; the rest of tbench works
-without it.
+them, e.g. ``TBENCH_PLUGINS=my_tasks.py tbench train --task my-task``; local worker processes
+inherit it (a remote Ray cluster's workers need the installed entry point). A plugin that fails
+to import is named in one logged warning and skipped; the rest of tbench works without it.
 """
 
 from __future__ import annotations
