@@ -137,7 +137,7 @@ def _print_table(console: Console, results: dict) -> None:
 def info() -> None:
     """List the registered tasks, perturbations (with levels), suites and plugins."""
     from tensegrity_bench import plugins
-    from tensegrity_bench.envs import ENV_IDS, TASKS
+    from tensegrity_bench.envs import TASK_IDS, TASKS
     from tensegrity_bench.evaluation.suites import SUITES, get_suite
     from tensegrity_bench.perturbations import PERTURBATIONS
 
@@ -145,9 +145,8 @@ def info() -> None:
     tasks = Table(title="tasks")
     tasks.add_column("name")
     tasks.add_column("gymnasium id")
-    ids = {task: env_id for env_id, task in ENV_IDS.items()}
     for name in TASKS:
-        tasks.add_row(name, ids.get(name, "(user task: tensegrity_bench.envs.make(name))"))
+        tasks.add_row(name, TASK_IDS.get(name, "(user task: tensegrity_bench.envs.make(name))"))
     console.print(tasks)
     perts = Table(title="perturbations")
     for col in ("name", "levels", "unit", "what"):
