@@ -5,10 +5,9 @@
     .venv/bin/python baselines/reward_terms.py --task turn-ccw runs/g-sac-2-turn-ccw-deg-3bar-s0/policy.pt
 
 Runs 5 deterministic episodes (seeds 100-104) of each policy on its own task (or ``--task``) and
-its 3-bar prism and
-prints the mean of each term per episode: for turning, reward_task = yaw term d (psi_T - psi_0)
-(rad) + drift potential change; reward_ctrl is the paper's control cost; the return is
-reward_task - reward_ctrl summed over the episode.
+its 3-bar prism and prints the mean of each term per episode: for turning, reward_task = yaw term
+d (psi_T - psi_0) (rad) + drift potential change; reward_ctrl is the paper's control cost; the
+return is reward_task - reward_ctrl summed over the episode.
 """
 
 from __future__ import annotations

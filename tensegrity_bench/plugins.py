@@ -25,8 +25,6 @@ from pathlib import Path
 
 GROUP = "tensegrity_bench.plugins"
 ENV_VAR = "TBENCH_PLUGINS"
-
-
 LOG = logging.getLogger("tensegrity_bench.plugins")
 LOADED: dict[str, str] = {}  # plugin name -> module, in load order
 FAILED: dict[str, str] = {}  # plugin name -> why

@@ -50,12 +50,17 @@ def spin_demo():
 '''
 
 
-def _tbench(args: list[str], cwd: Path, **env: str) -> subprocess.CompletedProcess[str]:
+def _python(code: str, args: list[str], cwd: Path, **env: str) -> subprocess.CompletedProcess[str]:
+    """``python -c CODE ARGS`` in a fresh interpreter, with no plugins or paths but ``env``'s."""
     environ = {k: v for k, v in os.environ.items() if k not in ("TBENCH_PLUGINS", "PYTHONPATH")} | env
-    code = "import sys; from tensegrity_bench.cli import main; sys.argv[0] = 'tbench'; main()"
     return subprocess.run(
         [sys.executable, "-c", code, *args], cwd=cwd, env=environ, capture_output=True, text=True, timeout=300
     )
+
+
+def _tbench(args: list[str], cwd: Path, **env: str) -> subprocess.CompletedProcess[str]:
+    code = "import sys; from tensegrity_bench.cli import main; sys.argv[0] = 'tbench'; main()"
+    return _python(code, args, cwd, **env)
 
 
 def _install(site: Path) -> None:
@@ -128,10 +133,6 @@ print("ok")
 
 
 def test_the_turn_probe_scales_only_the_yaw_term(tmp_path: Path) -> None:
-    environ = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    environ["TBENCH_PLUGINS"] = str(ROOT / "baselines" / "turn_probe.py")
-    run = subprocess.run(
-        [sys.executable, "-c", PROBE_CHECK], cwd=tmp_path, env=environ, capture_output=True, text=True, timeout=300
-    )
+    run = _python(PROBE_CHECK, [], tmp_path, TBENCH_PLUGINS=str(ROOT / "baselines" / "turn_probe.py"))
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "ok"
