@@ -51,5 +51,8 @@ done
 STEPS=1000000 run "g-sac-2-turn-ccw-3bar-s0-1m" --algo g-sac --layers 2 --task turn-ccw --seed 0
 # Reward-scale probe: turning with the yaw term in degrees (the plugin baselines/turn_probe.py), 100k
 # steps; scored on the real turning tasks (results/README.md, "Turning at 100k"): bash baselines/reference.sh '*-deg-*'
-TBENCH_PLUGINS=baselines/turn_probe.py run "g-sac-2-turn-ccw-deg-3bar-s0" --algo g-sac --layers 2 --task turn-ccw-deg --seed 0
-TBENCH_PLUGINS=baselines/turn_probe.py run "g-sac-2-turn-cw-deg-3bar-s0" --algo g-sac --layers 2 --task turn-cw-deg --seed 0
+for seed in 0 1 2; do
+  for task in turn-ccw-deg turn-cw-deg; do
+    TBENCH_PLUGINS=baselines/turn_probe.py run "g-sac-2-$task-3bar-s$seed" --algo g-sac --layers 2 --task "$task" --seed "$seed"
+  done
+done
