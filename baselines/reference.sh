@@ -56,6 +56,8 @@ for seed in 0 1 2; do
     TBENCH_PLUGINS=baselines/turn_probe.py run "g-sac-2-$task-3bar-s$seed" --algo g-sac --layers 2 --task "$task" --seed "$seed"
   done
 done
-for task in turn-ccw-deg turn-cw-deg; do  # the same probe with the MLP actor: is it the reward or the policy class?
-  TBENCH_PLUGINS=baselines/turn_probe.py run "m-sac-$task-3bar-s0" --algo m-sac --task "$task" --seed 0
+for seed in 0 1 2; do  # the same probe with the MLP actor: is it the reward or the policy class?
+  for task in turn-ccw-deg turn-cw-deg; do
+    TBENCH_PLUGINS=baselines/turn_probe.py run "m-sac-$task-3bar-s$seed" --algo m-sac --task "$task" --seed "$seed"
+  done
 done
