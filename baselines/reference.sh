@@ -10,7 +10,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 TBENCH=${TBENCH:-.venv/bin/tbench}
 STEPS=${STEPS:-100000}
-THREADS=${THREADS:-2}  # torch threads of new runs (a resumed run keeps its own)
+THREADS=${THREADS:-2}  # torch threads of every run this invocation trains or resumes
 ONLY=${1:-*}
 
 run() {  # run NAME ARGS...
@@ -21,7 +21,7 @@ run() {  # run NAME ARGS...
   if [ -f "$dir/policy.pt" ]; then
     echo "done:    $name"
   elif [ -f "$dir/checkpoint/state.pt" ]; then
-    echo "resume:  $name"; "$TBENCH" train --resume "$dir"
+    echo "resume:  $name"; "$TBENCH" train --resume "$dir" --threads "$THREADS"
   else
     rm -rf "$dir"; echo "start:   $name"; "$TBENCH" train "$@" --steps "$STEPS" --threads "$THREADS" --out "$dir"
   fi

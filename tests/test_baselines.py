@@ -190,6 +190,7 @@ def test_export_helpers_for_sb3_and_plain_modules(tmp_path: Path) -> None:
         (["--task", "swim"], "--task must be a registered task"),
         (["--layers", "4"], "--layers must be 1, 2 or 3"),
         (["--steps", "0"], "--steps must be >= 1"),
+        (["--threads", "0"], "--threads must be >= 1"),
         (["--resume", "/nonexistent/run"], "no such directory"),
     ],
 )
@@ -219,3 +220,15 @@ def test_train_cli_writes_the_run_layout(monkeypatch, tmp_path: Path) -> None:
         rows = list(csv.DictReader(fh))
     assert rows[-1]["eval_return"] != "" and math.isfinite(float(rows[-1]["eval_return"]))
     assert run_cli(["train", "--out", str(run), "--steps", "10"], monkeypatch) == 2  # an existing run is kept
+
+
+def test_resume_with_other_threads_keeps_the_config(monkeypatch, capsys, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    start = ["train", "--algo", "m-sac", "--steps", "300", "--out", str(run), "--threads", "2"]
+    assert run_cli(start, monkeypatch) == 0
+    config = (run / "config.json").read_text()
+    used: list[int] = []
+    monkeypatch.setattr(torch, "set_num_threads", used.append)
+    assert run_cli(["train", "--resume", str(run), "--threads", "1"], monkeypatch) == 0
+    assert used == [1] and "resuming with 1 torch threads (the run started with 2)" in capsys.readouterr().out
+    assert (run / "config.json").read_text() == config

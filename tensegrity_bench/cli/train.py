@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Annotated
 
@@ -26,7 +27,10 @@ def train(
         Path | None, typer.Option(help="Run directory (default runs/<algo>-<task>-<bars>bar-s<seed>).")
     ] = None,
     resume: Annotated[Path | None, typer.Option(help="Continue the run in this directory from its checkpoint.")] = None,
-    threads: Annotated[int, typer.Option(help="Torch threads.")] = 2,
+    threads: Annotated[
+        int | None,
+        typer.Option(help="Torch threads (default 2; with --resume, the run's own unless given)."),
+    ] = None,
     checkpoint_minutes: Annotated[float, typer.Option(help="Minutes between checkpoints.")] = 5.0,
 ) -> None:
     """Train a reference baseline: curve.csv, checkpoints every few minutes, policy.pt at the end."""
@@ -36,6 +40,8 @@ def train(
     from tensegrity_bench.baselines.sb3_algos import SB3Config, train_sb3
     from tensegrity_bench.envs import TASKS
 
+    if threads is not None and threads < 1:
+        raise UserError(f"--threads must be >= 1, got {threads}")
     if resume is not None:
         try:
             raw = rundir.read_config(resume)
@@ -46,6 +52,10 @@ def train(
         cls = SACConfig if raw["algo"] in ("g-sac", "m-sac") else SB3Config
         known = set(cls.__dataclass_fields__)
         config = cls(**{k: v for k, v in raw.items() if k in known})
+        if threads is not None and threads != config.threads:
+            # Threads change speed, not what is learnt; config.json keeps the count the run started with.
+            typer.echo(f"resuming with {threads} torch threads (the run started with {config.threads})")
+            config = dataclasses.replace(config, threads=threads)
         run = resume
         if config.task not in TASKS:
             raise UserError(
@@ -63,8 +73,6 @@ def train(
             raise UserError(f"--bars must be a whole number from 3 to 12, got {bars}")
         if steps < 1:
             raise UserError(f"--steps must be >= 1, got {steps}")
-        if threads < 1:
-            raise UserError(f"--threads must be >= 1, got {threads}")
         tag = f"g-sac-{layers}" if algo == "g-sac" else algo
         run = out or Path("runs") / f"{tag}-{task}-{bars}bar-s{seed}"
         check_writable_dir(run, "--out")
@@ -74,7 +82,7 @@ def train(
             "bars": bars,
             "steps": steps,
             "seed": seed,
-            "threads": threads,
+            "threads": 2 if threads is None else threads,
             "checkpoint_minutes": checkpoint_minutes,
         }
         config = SACConfig(layers=layers, **common) if algo in ("g-sac", "m-sac") else SB3Config(**common)
