@@ -1,0 +1,52 @@
+"""The committed reference results: complete, on their boards, and made by the committed policy files."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = sorted((ROOT / "results").glob("*.json"))
+
+
+def _script(*args: str) -> subprocess.CompletedProcess[str]:
+    """Run a baselines/ script with a tbench that fails if called: nothing may be left to evaluate."""
+    env = {**os.environ, "TBENCH": "false"}
+    return subprocess.run(["bash", *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        *[[algo, str(seed)] for algo in ("g-sac-2", "m-sac", "td3", "ppo") for seed in range(3)],
+        *[[algo, str(seed), "cross-morphology"] for algo in ("g-sac-1", "g-sac-3") for seed in range(3)],
+    ],
+)
+def test_every_reference_result_exists_and_is_on_its_board(args: list[str]) -> None:
+    done = _script("baselines/reference_results.sh", *args)
+    assert done.returncode == 0, done.stdout + done.stderr
+    lines = done.stdout.splitlines()
+    assert lines and all(line.startswith(("have:", "on board:")) for line in lines), done.stdout
+
+
+def test_every_probe_result_exists() -> None:
+    done = _script("baselines/probe_results.sh")
+    assert done.returncode == 0, done.stdout + done.stderr
+    lines = done.stdout.splitlines()
+    assert sum(line.startswith("have:") for line in lines) >= 18, done.stdout
+    assert all(line.startswith(("have:", "not yet:")) for line in lines), done.stdout
+
+
+@pytest.mark.parametrize("path", RESULTS, ids=[p.name for p in RESULTS])
+def test_results_name_the_committed_policy_files(path: Path) -> None:
+    primitives = json.loads(path.read_text())["primitives"]
+    assert primitives
+    for entry in primitives.values():
+        policy = ROOT / entry["path"]
+        assert policy.is_file(), f"{path.name}: {entry['path']} is not committed"
+        assert hashlib.sha256(policy.read_bytes()).hexdigest() == entry["sha256"], f"{path.name}: {entry['path']}"
