@@ -57,7 +57,7 @@ def phases(results_path: Path) -> dict[str, float | bool]:
         for a, b in zip(cell_a["per_episode"], cell_b["per_episode"], strict=True)
     ]
     total = sum(ran.values())
-    out = {
+    out: dict[str, float | bool] = {
         "waypoints_reached": float(np.mean([a for a, _ in reached])),
         "matches_file": all(a == b for a, b in reached),
     }
