@@ -1,10 +1,13 @@
 """Where the time of composed trajectories goes: per primitive, the share of steps it ran and at rest.
 
     .venv/bin/python baselines/trajectory_phases.py results/trajectory-g-sac-2-3bar-s0.json [...]
+    .venv/bin/python baselines/trajectory_phases.py --ccw-only results/trajectory-g-sac-2-3bar-s0.json
 
 Re-runs the episodes of a trajectory-suite results file (`tbench eval --suite trajectory`) with its
 policy files and seed, in this process, and checks that every episode's waypoints reached equals the
 file's. "At rest" counts the steps after which the CoM has moved less than 2 cm over the last 5 s.
+``--ccw-only`` is a what-if, not the suite: the planner turns counter-clockwise wherever it would
+turn clockwise (the long way round), so the clockwise policy is never used.
 """
 
 from __future__ import annotations
@@ -14,10 +17,11 @@ import collections
 import json
 import sys
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 
-from tensegrity_bench.evaluation import runner
+from tensegrity_bench.evaluation import runner, trajectory
 from tensegrity_bench.evaluation.evaluate import evaluate
 from tensegrity_bench.evaluation.suites import get_suite
 from tensegrity_bench.policy import Policy
@@ -27,7 +31,15 @@ REST_BELOW = 0.02  # m
 PRIMITIVES = ("tracking", "turn-ccw", "turn-cw")
 
 
-def phases(results_path: Path) -> dict[str, float | bool]:
+SUITE_PLAN = trajectory.plan
+
+
+def _ccw_only_plan(com_xy: np.ndarray, yaw: float, waypoint: np.ndarray, turning: str | None) -> str:
+    primitive = SUITE_PLAN(com_xy, yaw, waypoint, turning)
+    return "turn-ccw" if primitive == "turn-cw" else primitive
+
+
+def phases(results_path: Path, ccw_only: bool = False) -> dict[str, float | bool]:
     """Shares of all steps per primitive (``P``) and at rest (``P at rest``), waypoints and a match flag."""
     recorded = json.loads(results_path.read_text())
     if recorded.get("suite") != "trajectory":
@@ -46,11 +58,9 @@ def phases(results_path: Path) -> dict[str, float | bool]:
             rest[primitive] += 1
 
     policies = {task: Policy(entry["path"]) for task, entry in recorded["primitives"].items()}
-    runner.Episode.step = counting_step  # type: ignore[method-assign]
-    try:
+    plan = _ccw_only_plan if ccw_only else SUITE_PLAN
+    with mock.patch.object(runner.Episode, "step", counting_step), mock.patch.object(trajectory, "plan", plan):
         again = evaluate(get_suite("trajectory"), policies, seed=recorded["seed"], workers=0)
-    finally:
-        runner.Episode.step = step  # type: ignore[method-assign]
     reached = [
         (a["waypoints_reached"], b["waypoints_reached"])
         for cell_a, cell_b in zip(again["cells"], recorded["cells"], strict=True)
@@ -70,15 +80,17 @@ def phases(results_path: Path) -> dict[str, float | bool]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("results", nargs="+", type=Path, help="trajectory-suite results files")
+    parser.add_argument("--ccw-only", action="store_true", help="what-if: turn counter-clockwise only")
     args = parser.parse_args()
     print("| results | waypoints reached | reproduced | " + " | ".join(f"{p} (at rest)" for p in PRIMITIVES) + " |")
     for path in args.results:
         try:
-            row = phases(path)
+            row = phases(path, args.ccw_only)
         except (OSError, ValueError, KeyError) as err:
             sys.exit(f"error: {err}")
         shares = " | ".join(f"{row[p]:.2f} ({row[f'{p} at rest']:.2f})" for p in PRIMITIVES)
-        print(f"| {path.name} | {row['waypoints_reached']:.3f} | {'yes' if row['matches_file'] else 'NO'} | {shares} |")
+        reproduced = "what-if" if args.ccw_only else "yes" if row["matches_file"] else "NO"
+        print(f"| {path.name} | {row['waypoints_reached']:.3f} | {reproduced} | {shares} |")
 
 
 if __name__ == "__main__":
