@@ -21,7 +21,7 @@ evaluate() {  # evaluate OUT EVAL-ARGS...: skip an existing file or a missing po
 }
 
 # Each yaw-in-degrees turning policy on the real turning task (the nominal suite's cells, 20 episodes).
-for algo in g-sac-2 m-sac; do
+for algo in g-sac-2 m-sac td3 ppo; do
   for dir in ccw cw; do
     for seed in 0 1 2; do
       name=$algo-turn-$dir-deg-3bar-s$seed
@@ -33,7 +33,7 @@ done
 
 # Trajectory composition with the probe's turning policies and the same seed's tracking policy
 # (trained on the paper's reward): does the planner follow its paths once its turning primitives turn?
-for algo in g-sac-2 m-sac; do
+for algo in g-sac-2 m-sac td3 ppo; do
   for seed in 0 1 2; do
     evaluate "results/trajectory-probe-$algo-3bar-s$seed.json" \
       --policy "tracking=$runs/$algo-tracking-3bar-s$seed/policy.pt" \

@@ -61,3 +61,9 @@ for seed in 0 1 2; do  # the same probe with the MLP actor: is it the reward or 
     TBENCH_PLUGINS=baselines/turn_probe.py run "m-sac-$task-3bar-s$seed" --algo m-sac --task "$task" --seed "$seed"
   done
 done
+for seed in 0 1 2; do  # and with TD3 and PPO, for the algorithm order under the probe
+  for task in turn-ccw-deg turn-cw-deg; do
+    TBENCH_PLUGINS=baselines/turn_probe.py run "td3-$task-3bar-s$seed" --algo td3 --task "$task" --seed "$seed"
+    TBENCH_PLUGINS=baselines/turn_probe.py run "ppo-$task-3bar-s$seed" --algo ppo --task "$task" --seed "$seed"
+  done
+done
