@@ -51,18 +51,11 @@ done
 STEPS=1000000 run "g-sac-2-turn-ccw-3bar-s0-1m" --algo g-sac --layers 2 --task turn-ccw --seed 0
 # Reward-scale probe: turning with the yaw term in degrees (the plugin baselines/turn_probe.py), 100k
 # steps; scored on the real turning tasks (results/README.md, "Turning at 100k"): bash baselines/reference.sh '*-deg-*'
+# Four algorithms, to tell the reward's part from the policy class's.
 for seed in 0 1 2; do
   for task in turn-ccw-deg turn-cw-deg; do
     TBENCH_PLUGINS=baselines/turn_probe.py run "g-sac-2-$task-3bar-s$seed" --algo g-sac --layers 2 --task "$task" --seed "$seed"
-  done
-done
-for seed in 0 1 2; do  # the same probe with the MLP actor: is it the reward or the policy class?
-  for task in turn-ccw-deg turn-cw-deg; do
     TBENCH_PLUGINS=baselines/turn_probe.py run "m-sac-$task-3bar-s$seed" --algo m-sac --task "$task" --seed "$seed"
-  done
-done
-for seed in 0 1 2; do  # and with TD3 and PPO, for the algorithm order under the probe
-  for task in turn-ccw-deg turn-cw-deg; do
     TBENCH_PLUGINS=baselines/turn_probe.py run "td3-$task-3bar-s$seed" --algo td3 --task "$task" --seed "$seed"
     TBENCH_PLUGINS=baselines/turn_probe.py run "ppo-$task-3bar-s$seed" --algo ppo --task "$task" --seed "$seed"
   done
