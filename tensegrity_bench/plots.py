@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import csv
+import itertools
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +16,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 SMOOTH = 10  # episodes in the moving average of a learning curve
+# One colour per reference algo in every figure; any other label takes C6, C7, ... in order of appearance.
+REFERENCE_COLORS = {"g-sac-2": "C0", "m-sac": "C1", "td3": "C2", "ppo": "C3", "g-sac-1": "C4", "g-sac-3": "C5"}
+
+
+def palette(labels: Iterable[str]) -> dict[str, str]:
+    """Legend label -> matplotlib colour: a reference algo's own (:data:`REFERENCE_COLORS`), else the next spare."""
+    spare = (f"C{k}" for k in itertools.count(len(REFERENCE_COLORS)))
+    return {label: REFERENCE_COLORS.get(label) or next(spare) for label in dict.fromkeys(labels)}
 
 
 def _save(fig: Any, out: Path) -> Path:
@@ -77,9 +86,9 @@ def learning_curves(runs: Sequence[Path], out: Path) -> Path:
         groups.setdefault((config["task"], label), []).append((steps, wall, ret))
     tasks = sorted({task for task, _ in groups})
     fig, axes = plt.subplots(len(tasks), 2, figsize=(9, 3 * len(tasks)), squeeze=False)
-    colors: dict[str, Any] = {}
+    colors = palette(label for _, label in groups)
     for (task, label), curves in groups.items():
-        color = colors.setdefault(label, f"C{len(colors)}")
+        color = colors[label]
         row = tasks.index(task)
         if len(curves) == 1:
             steps, wall, ret = curves[0]
@@ -182,16 +191,18 @@ def tracking_and_turning(results: Sequence[dict[str, Any]], out: Path) -> Path:
     labels = list(dict.fromkeys([*dispersion, *turning]))
     turns = [t for t in ("turn-ccw", "turn-cw") if any(t in v for v in turning.values())]
     width = 0.8 / max(len(labels), 1)
+    colors = palette(labels)
     for k, label in enumerate(labels):
+        color = colors[label]
         offsets = sorted(dispersion.get(label, {}))
         if offsets:
             points = [dispersion[label][o] for o in offsets]
-            _errorbar(a, np.asarray(offsets) + 1.5 * k, points, fmt="o-", color=f"C{k}", label=_legend(label, points))
+            _errorbar(a, np.asarray(offsets) + 1.5 * k, points, fmt="o-", color=color, label=_legend(label, points))
         present = [t for t in turns if t in turning.get(label, {})]
         if present:
             points = [turning[label][t] for t in present]
             x = np.array([turns.index(t) for t in present]) + width * k
-            b.bar(x, [p[0] for p in points], width=width, color=f"C{k}", alpha=0.8, label=_legend(label, points))
+            b.bar(x, [p[0] for p in points], width=width, color=color, alpha=0.8, label=_legend(label, points))
             _errorbar(b, x, points, fmt="none", ecolor="k")
     b.set_xticks(np.arange(len(turns)) + width * (len(labels) - 1) / 2, turns)
     b.axhline(0.0, color="k", lw=0.6)
@@ -237,6 +248,7 @@ def robustness(results: Sequence[dict[str, Any]], out: Path) -> Path:
             ),
         )
         titles.append(_bars_title(summary))
+        colors = palette(summary)
         for col, family in enumerate(families):
             ax = axes[row, col]
             levels = sorted({lv for cells in summary.values() for fam, lv, _ in cells if fam == family}, key=json.loads)
@@ -247,7 +259,7 @@ def robustness(results: Sequence[dict[str, Any]], out: Path) -> Path:
                     if points:
                         xs = [x[i] for i, lv in enumerate(levels) if (family, lv, task) in cells]
                         name = f"{_legend(label, points)} {task}"
-                        _errorbar(ax, xs, points, fmt=style, color=f"C{k}", label=name)
+                        _errorbar(ax, xs, points, fmt=style, color=colors[label], label=name)
             ax.set_xticks(np.arange(len(levels)), [str(json.loads(lv)) for lv in levels], rotation=45, fontsize=7)
             ax.set(ylabel=metric if col == 0 else None)
             axes[0, col].set_title(family)

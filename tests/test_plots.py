@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tensegrity_bench.plots import seed_band, seed_summary
+from tensegrity_bench.plots import REFERENCE_COLORS, palette, seed_band, seed_summary
 
 from .test_cli import run_cli
 from .test_eval import EdgePolicy, write
@@ -118,3 +118,12 @@ def test_seed_summary_on_a_known_case() -> None:
     assert summary["b"] == {"tracking": (7.0, 6.0, 9.0, 1)}
     assert seed_summary(results, "m", lambda c: None) == {}
     assert seed_summary(results, "other", lambda c: c["task"]) == {}
+
+
+def test_palette_keeps_a_reference_algo_colour_in_every_figure() -> None:
+    ablation = palette(["g-sac-1", "g-sac-2", "g-sac-3"])
+    grid = palette(["ppo", "g-sac-2", "my-algo", "ppo", "other"])
+    assert ablation["g-sac-2"] == grid["g-sac-2"] == REFERENCE_COLORS["g-sac-2"]
+    assert list(grid) == ["ppo", "g-sac-2", "my-algo", "other"]  # each label once, in order
+    spare = {grid["my-algo"], grid["other"]}
+    assert len(spare) == 2 and not spare & set(REFERENCE_COLORS.values())

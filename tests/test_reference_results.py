@@ -42,6 +42,19 @@ def test_every_probe_result_exists() -> None:
     assert all(line.startswith(("have:", "not yet:")) for line in lines), done.stdout
 
 
+def test_every_committed_figure_has_its_command() -> None:
+    """baselines/figures.sh draws every PNG in results/figures/ from inputs that are all committed."""
+    env = {**os.environ, "TBENCH": "true"}  # checks the inputs, draws nothing
+    done = subprocess.run(
+        ["bash", "baselines/figures.sh"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    drawn = {Path(line.split()[1]).name for line in done.stdout.splitlines() if line.startswith("plot:")}
+    committed = {p.name for p in (ROOT / "results" / "figures").glob("*.png")}
+    assert committed <= drawn, f"no command in baselines/figures.sh for {sorted(committed - drawn)}"
+    assert drawn <= committed, f"figures not committed: {sorted(drawn - committed)}"
+
+
 @pytest.mark.parametrize("path", RESULTS, ids=[p.name for p in RESULTS])
 def test_results_name_the_committed_policy_files(path: Path) -> None:
     primitives = json.loads(path.read_text())["primitives"]
