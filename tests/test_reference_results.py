@@ -14,9 +14,10 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = sorted((ROOT / "results").glob("*.json"))
 
 
-def _script(*args: str) -> subprocess.CompletedProcess[str]:
-    """Run a baselines/ script with a tbench that fails if called: nothing may be left to evaluate."""
-    env = {**os.environ, "TBENCH": "false"}
+def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[str]:
+    """Run a baselines/ script with ``tbench`` replaced by a command: by default one that fails if
+    called, so nothing may be left to evaluate."""
+    env = {**os.environ, "TBENCH": tbench}
     return subprocess.run(["bash", *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
 
 
@@ -44,10 +45,7 @@ def test_every_probe_result_exists() -> None:
 
 def test_every_committed_figure_has_its_command() -> None:
     """baselines/figures.sh draws every PNG in results/figures/ from inputs that are all committed."""
-    env = {**os.environ, "TBENCH": "true"}  # checks the inputs, draws nothing
-    done = subprocess.run(
-        ["bash", "baselines/figures.sh"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=60
-    )
+    done = _script("baselines/figures.sh", tbench="true")  # checks the inputs, draws nothing
     assert done.returncode == 0, done.stdout + done.stderr
     drawn = {Path(line.split()[1]).name for line in done.stdout.splitlines() if line.startswith("plot:")}
     committed = {p.name for p in (ROOT / "results" / "figures").glob("*.png")}
