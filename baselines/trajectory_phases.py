@@ -23,14 +23,12 @@ import numpy as np
 
 from tensegrity_bench.evaluation import runner, trajectory
 from tensegrity_bench.evaluation.evaluate import evaluate
+from tensegrity_bench.evaluation.suites import TASKS as PRIMITIVES
 from tensegrity_bench.evaluation.suites import get_suite
 from tensegrity_bench.policy import Policy
 
 REST_WINDOW = 250  # steps (5 s at 50 Hz)
 REST_BELOW = 0.02  # m
-PRIMITIVES = ("tracking", "turn-ccw", "turn-cw")
-
-
 SUITE_PLAN = trajectory.plan
 
 

@@ -82,8 +82,8 @@ def train(
             "bars": bars,
             "steps": steps,
             "seed": seed,
-            "threads": 2 if threads is None else threads,
             "checkpoint_minutes": checkpoint_minutes,
+            **({} if threads is None else {"threads": threads}),  # else the config's default
         }
         config = SACConfig(layers=layers, **common) if algo in ("g-sac", "m-sac") else SB3Config(**common)
         try:
