@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from tensegrity_bench.generator.build import generate, write_morphology
-from tensegrity_bench.generator.spec import PrismSpec, load_spec
+from tensegrity_bench.generator.spec import PHYSICS, PrismSpec, load_spec
 
 
 @dataclass(frozen=True)
@@ -50,9 +50,11 @@ def _key(spec: PrismSpec) -> str:
 
 
 @functools.cache
-def load_morphology(bars: int, overrides: tuple[tuple[str, Any], ...] = ()) -> LoadedMorphology:
-    """The morphology for ``bars`` rods (family defaults plus ``overrides``), from cache or generated."""
-    spec = load_spec("prism", {**dict(overrides), "bars": bars})
+def load_morphology(
+    bars: int, overrides: tuple[tuple[str, Any], ...] = (), physics: str = PHYSICS[0]
+) -> LoadedMorphology:
+    """The morphology for ``bars`` rods (the ``physics`` variant's defaults plus ``overrides``), from cache or generated."""
+    spec = load_spec("prism", {**dict(overrides), "bars": bars}, physics=physics)
     folder = cache_dir() / f"prism{bars}-{_key(spec)}"
     xml_path, graph_path = folder / f"prism{bars}.xml", folder / f"prism{bars}.graph.json"
     if not (xml_path.is_file() and graph_path.is_file()):

@@ -1,7 +1,7 @@
 """The policy file: a TorchScript module plus a ``tbench.json`` extra file. Any framework can write one.
 
 ``tbench.json`` = {"format": 1, "obs_mode": "flat" | "graph", "task": ..., "bars": N trained on,
-"algo": ..., "name": ...}.
+"algo": ..., "name": ..., "version": the task version trained on (absent: 0, files before v1)}.
 
 * flat: ``forward(obs: Tensor[B, D]) -> Tensor[B, A]``, D and A those of the env at ``bars``;
 * graph: ``forward(nodes: Tensor[B, V, 8], edges: Tensor[B, E, 4], edge_index: Tensor[2, E] (int64),
@@ -45,6 +45,7 @@ class PolicyMeta:
     algo: str
     name: str
     format: int = POLICY_FORMAT
+    version: int = 0  # task version trained on (tbench/<Task>-v<version>); files before v1 lack it: 0
 
     @classmethod
     def from_json(cls, text: str, source: str) -> PolicyMeta:
@@ -66,7 +67,10 @@ class PolicyMeta:
         for key in ("task", "algo", "name"):
             if not isinstance(raw[key], str):
                 raise PolicyError(f"{source}: {key} must be a string, got {raw[key]!r}")
-        return cls(raw["obs_mode"], raw["task"], raw["bars"], raw["algo"], raw["name"], raw["format"])
+        version = raw.get("version", 0)
+        if isinstance(version, bool) or not isinstance(version, int) or version < 0:
+            raise PolicyError(f"{source}: version must be a whole number >= 0, got {version!r}")
+        return cls(raw["obs_mode"], raw["task"], raw["bars"], raw["algo"], raw["name"], raw["format"], version)
 
 
 def sha256_of(path: Path) -> str:
@@ -187,12 +191,14 @@ class _SB3Deterministic(torch.nn.Module):
         return torch.clamp(self.policy._predict(obs, deterministic=True), -1.0, 1.0)
 
 
-def export_sb3(model: Any, path: str | os.PathLike[str], task: str, bars: int, name: str) -> Path:
-    """Export a Stable-Baselines3 model trained on a flat tbench env as a policy file (traced)."""
+def export_sb3(
+    model: Any, path: str | os.PathLike[str], task: str, bars: int, name: str, version: int = 0
+) -> Path:
+    """Export a Stable-Baselines3 model trained on a flat tbench env (task ``version``) as a policy file (traced)."""
     policy = model.policy.to("cpu").eval()
     dim = int(np.prod(model.observation_space.shape))
     example = torch.zeros(2, dim)
-    meta = PolicyMeta("flat", task, bars, type(model).__name__.lower(), name)
+    meta = PolicyMeta("flat", task, bars, type(model).__name__.lower(), name, version=version)
     with torch.no_grad():
         traced = torch.jit.trace(_SB3Deterministic(policy), example, check_trace=False)
     return save_policy(traced, path, meta)

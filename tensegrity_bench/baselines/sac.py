@@ -36,6 +36,8 @@ class SACConfig:
 
     algo: str = "g-sac"  # "g-sac" (graph actor) or "m-sac" (MLP actor)
     task: str = "tracking"  # tracking, turn-ccw, turn-cw
+    version: int = 1  # task version, env tbench/<Task>-v<version> (config.json files before v1 lack it: 0)
+    task_kwargs: dict[str, Any] = field(default_factory=dict)  # the task's keywords (v1: alive=False, weights)
     bars: int = 3  # morphology trained on
     steps: int = 100_000  # env steps in total
     seed: int = 0  # seeds torch, numpy and every episode
@@ -206,10 +208,10 @@ def export(agent: SACAgent, path: Path, name: str) -> Path:
     cfg = agent.config
     if cfg.algo == "g-sac":
         module: nn.Module = ExportedGraphPolicy(agent.actor.actor)
-        meta = PolicyMeta("graph", cfg.task, cfg.bars, f"g-sac-{cfg.layers}", name)
+        meta = PolicyMeta("graph", cfg.task, cfg.bars, f"g-sac-{cfg.layers}", name, version=cfg.version)
     else:
         module = ExportedFlatPolicy(agent.actor)
-        meta = PolicyMeta("flat", cfg.task, cfg.bars, "m-sac", name)
+        meta = PolicyMeta("flat", cfg.task, cfg.bars, "m-sac", name, version=cfg.version)
     return save_policy(module, path, meta)
 
 
@@ -229,8 +231,8 @@ def train(
     """
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    env = make(config.task, bars=config.bars)
-    eval_env = make(config.task, bars=config.bars)
+    env = make(config.task, config.version, bars=config.bars, **config.task_kwargs)
+    eval_env = make(config.task, config.version, bars=config.bars, **config.task_kwargs)
     agent = SACAgent(config, env)
     buffer = ReplayBuffer(
         min(config.buffer_size, config.steps), *env.observation_space.shape, env.action_space.shape[0]

@@ -137,16 +137,16 @@ def _print_table(console: Console, results: dict) -> None:
 def info() -> None:
     """List the registered tasks, perturbations (with levels), suites and plugins."""
     from tensegrity_bench import plugins
-    from tensegrity_bench.envs import TASK_IDS, TASKS
+    from tensegrity_bench.envs import TASKS, env_id, task_versions
     from tensegrity_bench.evaluation.suites import SUITES, get_suite
     from tensegrity_bench.perturbations import PERTURBATIONS
 
     console = Console()
     tasks = Table(title="tasks")
     tasks.add_column("name")
-    tasks.add_column("gymnasium id")
+    tasks.add_column("gymnasium ids (default first)")
     for name in TASKS:
-        tasks.add_row(name, TASK_IDS.get(name, "(user task: tensegrity_bench.envs.make(name))"))
+        tasks.add_row(name, ", ".join(env_id(name, v) for v in reversed(task_versions(name))))
     console.print(tasks)
     perts = Table(title="perturbations")
     for col in ("name", "levels", "unit", "what"):

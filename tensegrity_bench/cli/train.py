@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -14,12 +15,36 @@ from tensegrity_bench.cli.progress import progress_bar
 ALGOS = ("g-sac", "m-sac", "ppo", "td3")
 
 
+def parse_task_options(pairs: list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings to task keywords; VALUE is JSON (``false``, ``0.5``), else the string."""
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key.strip().isidentifier():
+            raise UserError(f"--task-option takes KEY=VALUE, got {pair!r}")
+        try:
+            out[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key.strip()] = value
+    return out
+
+
 def train(
     algo: Annotated[str, typer.Option(help=f"One of {', '.join(ALGOS)}.")] = "g-sac",
     layers: Annotated[int, typer.Option(help="G-SAC message-passing layers: 1, 2 or 3.")] = 2,
     task: Annotated[
         str, typer.Option(help="A registered task: tracking, turn-ccw, turn-cw or a plugin's (`tbench info`).")
     ] = "tracking",
+    version: Annotated[
+        int, typer.Option(help="Task version: 1 (the authors' released code, default) or 0 (the paper's printed rewards).")
+    ] = 1,
+    task_option: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--task-option",
+            help="A task keyword, KEY=VALUE with a JSON value (e.g. alive=false for TurnCCW-v1); repeatable.",
+        ),
+    ] = None,
     bars: Annotated[int, typer.Option(help="Morphology to train on (3-12).")] = 3,
     steps: Annotated[int, typer.Option(help="Env steps in total.")] = 100_000,
     seed: Annotated[int, typer.Option(help="Seed of torch, numpy and every episode.")] = 0,
@@ -51,6 +76,7 @@ def train(
             raise UserError(f"--resume {resume}: no checkpoint yet; start it again with --out")
         cls = SACConfig if raw["algo"] in ("g-sac", "m-sac") else SB3Config
         known = set(cls.__dataclass_fields__)
+        raw.setdefault("version", 0)  # runs started before v1 trained on the v0 tasks
         config = cls(**{k: v for k, v in raw.items() if k in known})
         if threads is not None and threads != config.threads:
             # Threads change speed, not what is learnt; config.json keeps the count the run started with.
@@ -73,12 +99,21 @@ def train(
             raise UserError(f"--bars must be a whole number from 3 to 12, got {bars}")
         if steps < 1:
             raise UserError(f"--steps must be >= 1, got {steps}")
+        task_kwargs = parse_task_options(task_option or [])
+        try:  # the task must take these keywords before a run directory is made
+            from tensegrity_bench.envs.tasks import make_task
+
+            make_task(task, version, **task_kwargs)
+        except ValueError as err:
+            raise UserError(f"--task {task} --version {version}: {err}") from None
         tag = f"g-sac-{layers}" if algo == "g-sac" else algo
         run = out or Path("runs") / f"{tag}-{task}-{bars}bar-s{seed}"
         check_writable_dir(run, "--out")
         common = {
             "algo": algo,
             "task": task,
+            "version": version,
+            "task_kwargs": task_kwargs,
             "bars": bars,
             "steps": steps,
             "seed": seed,

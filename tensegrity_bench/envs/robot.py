@@ -7,6 +7,14 @@ the command, finishes the pending physics step with ``mj_step2``, runs the remai
 ends with ``mj_step1``. So after every control step the derived quantities (site positions, CoM,
 velocity sensors) belong to the current ``qpos``/``qvel`` rather than to the state one physics step
 earlier, at no extra cost.
+
+Motors with a torque-speed limit (v1 models: actuator ``user`` = no-load speed v0 in m/s, force
+floor in N) pull at most ``Fmax * (1 + v / v0)`` while reeling in at speed -v, never less than the
+floor, and the full ``Fmax`` at rest or paying out (FIDELITY.md row 3). MuJoCo has no native
+velocity-dependent force range (``forcerange`` is a constant clamp, and a clamp of a clamp is not a
+sum of affine actuator terms), so before every physics step the robot sets the lower force limit
+from the actuator velocities of the current state: the authors' per-substep update, on the state
+that step integrates from, at one numpy expression per substep.
 """
 
 from __future__ import annotations
@@ -38,7 +46,7 @@ def _compiled(xml: str) -> mujoco.MjModel:
 class Robot:
     """A MuJoCo model of an N-bar prism with vectorised accessors for its end caps."""
 
-    def __init__(self, morph: LoadedMorphology) -> None:
+    def __init__(self, morph: LoadedMorphology, heading_sign: float = 1.0) -> None:
         self.morph = morph
         self.spec = morph.spec
         self.bars = morph.spec.bars
@@ -65,6 +73,8 @@ class Robot:
         self._mid = self.length_min + self._half_span
         self.nominal_tendon_stiffness = self.model.tendon_stiffness.copy()  # N/m, perturbations restore it
         self.nominal_gravity = self.model.opt.gravity.copy()
+        self.heading_sign = heading_sign  # +1: v0's heading; -1: the authors' (v1), v0's + pi
+        self._speed_limit = self._torque_speed_limit()
         self._warnings = self.data.warning.number  # live view of MuJoCo's warning counters
         codes = sorted(int(w) for w in INSTABILITY_WARNINGS)
         if codes != list(range(codes[0], codes[-1] + 1)):
@@ -76,6 +86,28 @@ class Robot:
         self._frame = np.zeros((2, self.n_caps))
         self._frame[0] = 1.0 / self.n_caps
         self._frame[1, 1::2], self._frame[1, 0::2] = 1.0 / self.bars, -1.0 / self.bars
+
+    def _torque_speed_limit(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """(slope N/(m/s), -Fmax, -floor, scratch) per actuator for the lower force limit, or None."""
+        if self.model.nuser_actuator < 2 or not np.any(self.model.actuator_user[:, 0] > 0):
+            return None
+        speed, floor = self.model.actuator_user[:, 0].copy(), self.model.actuator_user[:, 1].copy()
+        if np.any(speed <= 0):
+            raise ValueError("a torque-speed limit needs a positive no-load speed on every actuator")
+        fmax = -self.model.actuator_forcerange[:, 0].copy()
+        return -fmax / speed, -fmax, -floor, np.empty(self.n_act)
+
+    @property
+    def has_torque_speed_limit(self) -> bool:
+        """Whether the motors' pull falls with reel-in speed (v1 models)."""
+        return self._speed_limit is not None
+
+    def _limit_force(self) -> None:
+        """Lower force limit max(-Fmax, min(-floor, -Fmax (1 + v / v0))) from the current velocities."""
+        slope, low, high, out = self._speed_limit  # type: ignore[misc]
+        np.multiply(self.data.actuator_velocity, slope, out=out)
+        out += low
+        np.clip(out, low, high, out=self.model.actuator_forcerange[:, 0])
 
     # --- state -------------------------------------------------------------------------------
     def caps(self) -> np.ndarray:
@@ -98,7 +130,8 @@ class Robot:
     def yaw(self, caps: np.ndarray | None = None) -> float:
         """Heading of the forward direction (lateral axis x up), rad in (-pi, pi]."""
         _, lat = self.centroid_and_lateral(self.caps() if caps is None else caps)
-        return math.atan2(-lat[0], lat[1])
+        sign = self.heading_sign
+        return math.atan2(-sign * lat[0], sign * lat[1])
 
     def failure(self, max_speed: float) -> str | None:
         """Why the simulation can no longer be trusted, or None.
@@ -126,10 +159,21 @@ class Robot:
     def step(self, lengths: np.ndarray) -> None:
         """Hold the length commands for one control step (``substeps`` physics steps)."""
         self.data.ctrl[:] = lengths
+        if self._speed_limit is not None:
+            model, data = self.model, self.data
+            for _ in range(self.substeps):
+                self._limit_force()
+                mujoco.mj_step2(model, data)
+                mujoco.mj_step1(model, data)
+            return
         mujoco.mj_step2(self.model, self.data)
         if self.substeps > 1:
             mujoco.mj_step(self.model, self.data, self.substeps - 1)
         mujoco.mj_step1(self.model, self.data)
+
+    def active_lengths(self) -> np.ndarray:
+        """(A,) actual active cable lengths, m, site to site (what the servos measure)."""
+        return self.data.actuator_length.copy()
 
     # --- reset -------------------------------------------------------------------------------
     def restore_model(self) -> None:

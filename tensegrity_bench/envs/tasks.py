@@ -1,13 +1,16 @@
-"""Tasks: reset of the goal, the task vector in the observation, and the paper's rewards.
+"""Tasks: reset of the goal, the task vector in the observation, and the rewards.
 
-Rewards (paper Sec. IV-C, lambda_1 = lambda_2 = lambda_turn = 50, lambda_c = 0.01):
+v0 rewards, as the paper prints them (Sec. IV-C, lambda_1 = lambda_2 = lambda_turn = 50, lambda_c = 0.01):
 
 * tracking: d_tr = unit(p_target - p0), d_a = d_tr . (p - p0), d_b = |d_tr x (p - p0)|,
   P = lambda_1 d_a exp(-d_b^2 / (2 sigma^2)) - lambda_2 |p - p_target|, r = P(p_t+1) - P(p_t) - c;
 * turning (d = +1 CCW, -1 CW): P = -lambda_turn |p - p0|^2, r = d (psi_t+1 - psi_t) + P(p_t+1) - P(p_t) - c;
 * control cost c = lambda_c sum_i (a_i - l0_i)^2, a_i the commanded length, l0_i the nominal one.
 
-A task is registered with :func:`register_task` so user packages can add their own.
+v1 rewards (the default), as the authors' released code computes them (``../shared/FIDELITY.md``):
+:mod:`tensegrity_bench.envs.tasks_v1`.
+
+A task is registered with :func:`register_task` (name and version) so user packages can add their own.
 """
 
 from __future__ import annotations
@@ -30,9 +33,15 @@ TASK_DIM = 2  # length of every task vector
 
 
 class Task:
-    """Goal sampling, task vector and reward of one locomotion primitive."""
+    """Goal sampling, task vector and reward of one locomotion primitive.
+
+    The env sets ``dt`` (s per control step) before the first reset. Hooks past ``reward_task``
+    have v0 defaults that a v1 task overrides: the control cost, an alive bonus and a task
+    termination (success, standing still).
+    """
 
     name: str = ""
+    dt: float = 0.02
 
     def reset(self, rng: np.random.Generator, start_xy: np.ndarray, yaw: float, options: dict[str, Any]) -> None:
         """Draw this episode's goal from ``rng`` (``options`` may pin it)."""
@@ -46,31 +55,68 @@ class Task:
         """Task reward of one control step, before the control cost."""
         raise NotImplementedError
 
+    def control_cost(self, command: np.ndarray, active_length: np.ndarray, nominal: np.ndarray) -> float:
+        """Cost of the step's commands (m); v0: lambda_c * sum (a_i - l0_i)^2 against the nominal lengths."""
+        return control_cost(command, nominal)
+
+    def reward_alive(self) -> float:
+        """Bonus per step for still being in the episode (v0: none)."""
+        return 0.0
+
+    def termination(self, com_xy: np.ndarray, qvel: np.ndarray) -> str | None:
+        """Why the task ends the episode here (``"success"``, ``"stopped"``), or None (v0: never)."""
+        return None
+
     def info(self) -> dict[str, Any]:
         """Task quantities to report in ``info``."""
         return {}
 
 
-TASKS: dict[str, Callable[[], Task]] = {}
+TaskFactory = Callable[..., Task]
+TASKS: dict[str, TaskFactory] = {}  # name -> factory of the task's latest version
+TASK_VERSIONS: dict[tuple[str, int], TaskFactory] = {}  # (name, version) -> factory
 
 
-def register_task(name: str) -> Callable[[Callable[[], Task]], Callable[[], Task]]:
-    """Decorator: register a Task factory under ``name`` (e.g. ``"tracking"``)."""
+def register_task(name: str, version: int = 0) -> Callable[[TaskFactory], TaskFactory]:
+    """Decorator: register a Task factory under ``name`` and ``version`` (e.g. ``"tracking"``, 1).
 
-    def wrap(factory: Callable[[], Task]) -> Callable[[], Task]:
-        if name in TASKS:
-            raise ValueError(f"task {name!r} is already registered")
-        TASKS[name] = factory
+    The factory takes the task's keyword arguments (``gym.make(id, alive=False)`` passes them on).
+    ``TASKS`` keeps the highest version of each name.
+    """
+
+    def wrap(factory: TaskFactory) -> TaskFactory:
+        if (name, version) in TASK_VERSIONS:
+            raise ValueError(f"task {name!r} version {version} is already registered")
+        TASK_VERSIONS[(name, version)] = factory
+        if max(v for n, v in TASK_VERSIONS if n == name) == version:
+            TASKS[name] = factory
         return factory
 
     return wrap
 
 
-def make_task(name: str) -> Task:
-    """A fresh Task by registered name."""
+def task_versions(name: str) -> list[int]:
+    """Registered versions of task ``name``, oldest first."""
+    return sorted(v for n, v in TASK_VERSIONS if n == name)
+
+
+def make_task(name: str, version: int | None = None, **kwargs: Any) -> Task:
+    """A fresh Task by registered name and version (None: the latest), with its keyword arguments.
+
+    Raises:
+        ValueError: no such task or version, or a keyword the task does not take.
+    """
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; known: {', '.join(sorted(TASKS))}")
-    return TASKS[name]()
+    versions = task_versions(name)
+    version = versions[-1] if version is None else version
+    if version not in versions:
+        raise ValueError(f"task {name!r} has no version {version}; known: {', '.join(map(str, versions))}")
+    factory = TASK_VERSIONS[(name, version)]
+    try:
+        return factory(**kwargs)
+    except TypeError as err:
+        raise ValueError(f"task {name!r} v{version} does not take keywords {sorted(kwargs)}: {err}") from None
 
 
 def control_cost(lengths: np.ndarray, nominal: np.ndarray) -> float:

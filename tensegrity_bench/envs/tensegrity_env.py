@@ -1,6 +1,15 @@
 """TensegrityEnv: a Gymnasium env for one task on one generated morphology.
 
 Version history:
+    v1 (default): the robot and the rewards of the authors' released code (``../shared/FIDELITY.md``):
+        physics v1 (cables on cap-surface sites, command low-pass tau = 1 s, the motors'
+        torque-speed limit, 135 N prestress, 100 N*s/m passive damping); the authors' heading
+        (v0's + pi, so "forward" is their rolling side); reset holds commands drawn from
+        clip(N(nominal, 0.2 m)) for 1 s before the first observation; rewards and terminations of
+        :mod:`tensegrity_bench.envs.tasks_v1` (servo-error control cost, tracking 3 m with a potential
+        peaked at the target and a success stop, turning at a yaw *rate* with a dead-zone drift
+        potential, an alive bonus and a stop-termination). Time limits: tracking 1000 steps,
+        turning 5000 steps (training; the suites score turning over a fixed 10 s window).
     v0: initial release. 50 Hz control (20 x 1 ms physics steps), actions in [-1, 1] mapped onto
         commanded active lengths [0.1, 0.8] m and low-pass filtered by the actuator (first order,
         tau from the spec); reset to a random settled resting face at a random heading; the
@@ -16,14 +25,16 @@ Observations:
 Perturbations (``perturbations=[("slope", 10.0), ...]``, see :mod:`tensegrity_bench.perturbations`)
 draw from the episode RNG and are undone at every reset.
 
-Episodes end by the time limit that ``gymnasium.make`` adds (500 steps = 10 s); they terminate
-early only on a real failure (non-finite state, blow-up), named in ``info["failure"]``.
+Episodes end by the time limit that ``gymnasium.make`` adds (v0: 500 steps = 10 s). v0 episodes
+terminate early only on a real failure (non-finite state, blow-up), named in ``info["failure"]``;
+v1 episodes also on the task's own stop, named in ``info["termination"]`` (``success``, ``stopped``).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -31,16 +42,34 @@ import numpy as np
 from gymnasium import spaces
 
 from tensegrity_bench.envs.robot import Robot
-from tensegrity_bench.envs.tasks import TASK_DIM, Task, control_cost, make_task
+from tensegrity_bench.envs import tasks_v1 as _tasks_v1  # noqa: F401  (registers the v1 tasks)
+from tensegrity_bench.envs.tasks import TASK_DIM, Task, make_task, task_versions
 from tensegrity_bench.generator.graph import EDGE_TYPES, edge_arrays
 from tensegrity_bench.morphology import load_morphology
 from tensegrity_bench.perturbations import Perturbation, parse_perturbations
 
-EPISODE_STEPS = 500  # 10 s at 50 Hz (our choice; the paper does not state its episode length)
-RESET_SETTLE_STEPS = 5  # control steps at nominal commands after placing the robot
+EPISODE_STEPS = 500  # v0: 10 s at 50 Hz (our choice; the paper does not state its episode length)
+RESET_SETTLE_STEPS = 5  # v0: control steps at nominal commands after placing the robot
 BLOW_UP_SPEED = 500.0  # m/s or rad/s: beyond any real motion (a rod spinning on its axis downhill stays under it)
 NODE_DIM = 6 + TASK_DIM
 EDGE_DIM = 1 + len(EDGE_TYPES)
+
+
+@dataclass(frozen=True)
+class EnvVersion:
+    """What an env version fixes beside its task's reward: physics, heading and reset."""
+
+    physics: str  # the generator's physics variant (``generators/prism.toml``)
+    heading_sign: float  # +1: v0's forward; -1: the authors' (v0's + pi)
+    reset_steps: int  # control steps the reset holds its commands before the first observation
+    reset_command_std: float  # m, std of the held commands around nominal (0: nominal)
+
+
+ENV_VERSIONS = {
+    0: EnvVersion("v0", 1.0, RESET_SETTLE_STEPS, 0.0),
+    1: EnvVersion("v1", -1.0, 50, 0.2),  # 1 s of clip(N(nominal, 0.2 m)) (authors' code, FIDELITY row 9)
+}
+LATEST_VERSION = max(ENV_VERSIONS)
 
 
 def observation_space(obs_mode: str, n_caps: int, n_edges: int) -> spaces.Space:
@@ -94,15 +123,34 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         perturbations: Sequence[Any] | None = None,
         width: int = 640,
         height: int = 480,
+        version: int | None = None,
+        **task_kwargs: Any,
     ) -> None:
+        """Build the env.
+
+        Args:
+            task: a registered task name (``tbench info``).
+            bars: rods of the prism.
+            obs_mode: ``flat`` or ``graph`` (see module docstring).
+            render_mode: None or ``rgb_array``.
+            spec_overrides: generator spec values to change (``{"prestress": 150}``).
+            perturbations: ``[(name, level), ...]`` from the perturbation registry.
+            width, height: render size, pixels.
+            version: the task version (default: the latest registered, 1 for the built-in tasks).
+            **task_kwargs: the task's own keywords (v1: reward weights, ``alive=False``, ...).
+        """
         if obs_mode not in ("flat", "graph"):
             raise ValueError(f"obs_mode must be 'flat' or 'graph', got {obs_mode!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.task: Task = make_task(task)
+        self.task: Task = make_task(task, version, **task_kwargs)
+        self.version = task_versions(task)[-1] if version is None else int(version)
+        self.env_version = ENV_VERSIONS[min(self.version, LATEST_VERSION)]
         self.perturbations = parse_perturbations(perturbations)
-        self.morphology = load_morphology(bars, tuple(sorted((spec_overrides or {}).items())))
-        self.robot = Robot(self.morphology)
+        overrides = tuple(sorted((spec_overrides or {}).items()))
+        self.morphology = load_morphology(bars, overrides, self.env_version.physics)
+        self.robot = Robot(self.morphology, self.env_version.heading_sign)
+        self.task.dt = self.robot.control_dt
         self.bars = bars
         self.obs_mode = obs_mode
         self.render_mode = render_mode
@@ -180,7 +228,12 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         self.robot.restore_model()
         for pert in self.perturbations:
             pert.reset(self, self.np_random)
-        self.robot.reset(self.np_random, RESET_SETTLE_STEPS, self._actuate(self.robot.nominal_length))
+        hold = self.robot.nominal_length
+        spread = self.env_version.reset_command_std
+        if spread > 0:
+            noise = spread * self.np_random.standard_normal(self.robot.n_act)
+            hold = np.clip(hold + noise, self.robot.length_min, self.robot.length_max)
+        self.robot.reset(self.np_random, self.env_version.reset_steps, self._actuate(hold))
         self._t = 0.0
         caps = self.robot.caps()
         self._yaw = self.robot.yaw(caps)
@@ -200,18 +253,26 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         failure = self.robot.failure(BLOW_UP_SPEED)
         if failure is not None:
             info = self._info(lengths, com_before, yaw_before, 0.0, 0.0)
-            info["failure"] = failure
+            info["reward_alive"], info["failure"] = 0.0, failure
             return self._zero_obs(), 0.0, True, False, info
         caps = self.robot.caps()
         centroid, lateral = self.robot.centroid_and_lateral(caps)
         com_after = self.robot.com_xy()
-        yaw_raw = math.atan2(-lateral[0], lateral[1])
+        sign = self.robot.heading_sign
+        yaw_raw = math.atan2(-sign * lateral[0], sign * lateral[1])
         self._yaw = yaw_before + math.remainder(yaw_raw - yaw_before, math.tau)  # unwrap
         self._com = com_after
-        r_task = self.task.reward_task(com_before, com_after, yaw_before, self._yaw)
-        r_ctrl = control_cost(lengths, self.robot.nominal_length)
+        task = self.task
+        r_task = task.reward_task(com_before, com_after, yaw_before, self._yaw)
+        active = self.robot.data.actuator_length
+        r_ctrl = task.control_cost(lengths, active, self.robot.nominal_length)
+        r_alive = task.reward_alive()
         info = self._info(lengths, com_after, self._yaw, r_task, r_ctrl)
-        return self._observe(caps, com_after, centroid), r_task - r_ctrl, False, False, info
+        info["reward_alive"], info["active_length"] = r_alive, active.copy()
+        stop = task.termination(com_after, self.robot.data.qvel)
+        if stop is not None:
+            info["termination"] = stop
+        return self._observe(caps, com_after, centroid), r_task + r_alive - r_ctrl, stop is not None, False, info
 
     def _info(
         self, lengths: np.ndarray, com_xy: np.ndarray, yaw: float, r_task: float, r_ctrl: float

@@ -65,7 +65,7 @@ def evaluate(
     jobs = []
     for index, cell in enumerate(suite.cells):  # every cell's env must fit its policies before anything runs
         needed = {cell.task} | (suite.tasks() if cell.trajectory else set())
-        probe = TensegrityEnv(task=cell.task, bars=cell.bars, obs_mode=obs_mode)
+        probe = TensegrityEnv(task=cell.task, bars=cell.bars, obs_mode=obs_mode, version=cell.version)
         for task in needed:
             policies[task].bind(probe)
         probe.close()

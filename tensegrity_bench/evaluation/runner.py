@@ -65,10 +65,15 @@ class Episode:
     primitive: str = "tracking"
     waypoints: np.ndarray | None = None
     next_waypoint: int = 0
+    stopped: str | None = None  # the task's own termination, if it ended the episode
 
     def __post_init__(self) -> None:
         self.env = TensegrityEnv(
-            task=self.cell.task, bars=self.cell.bars, obs_mode=self.obs_mode, perturbations=self.cell.perturbations()
+            task=self.cell.task,
+            bars=self.cell.bars,
+            obs_mode=self.obs_mode,
+            perturbations=self.cell.perturbations(),
+            version=self.cell.version,
         )
 
     def reset(self) -> Any:
@@ -112,8 +117,11 @@ class Episode:
         self.ret += float(reward)
         self.path.append(info["com_xy"])
         self.yaw = info["yaw"]
-        if terminated:
-            self.flags.append(f"{info.get('failure', 'terminated')} at step {self.steps}")
+        if terminated:  # a failure is flagged; a task's own stop (v1: success, standing still) is not
+            if "termination" in info:
+                self.stopped = info["termination"]
+            else:
+                self.flags.append(f"{info.get('failure', 'terminated')} at step {self.steps}")
             self.done = True
         elif self.waypoints is not None:
             if np.linalg.norm(self.path[-1] - self.waypoints[self.next_waypoint]) < trajectory.REACH_RADIUS:
@@ -128,7 +136,8 @@ class Episode:
 
     def summary(self) -> dict[str, Any]:
         path = np.asarray(self.path)
-        seconds = max(self.steps, 1) * self.env.robot.control_dt
+        # A task's own stop ends the motion, not the scoring window: rates are over the cell's steps.
+        seconds = max(self.cell.steps if self.stopped else self.steps, 1) * self.env.robot.control_dt
         values: dict[str, float] = {"return": self.ret}
         if self.waypoints is not None:
             reference = np.vstack([self.start, self.waypoints])

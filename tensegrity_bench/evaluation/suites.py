@@ -1,9 +1,11 @@
 """Evaluation suites: frozen, versioned tuples of cells that every policy is scored on the same way.
 
-A cell is (task, bars, perturbation, level) plus how it is run (episodes, episode steps, the
-tracking waypoint offset). Suites are registered with ``@register_suite`` so a user package can add
-its own; the four here follow the paper's Sec. V. Bump a suite's version whenever its cells change:
-leaderboards only compare results of the same suite version.
+A cell is (task, task version, bars, perturbation, level) plus how it is run (episodes, episode
+steps, the tracking waypoint offset). Suites are registered with ``@register_suite`` so a user
+package can add its own; the five here follow the paper's Sec. V on the v1 tasks (suite version 2),
+and the same five on the v0 tasks stay registered as ``<name>-v0`` (suite version 1) so v0 results
+reproduce. Bump a suite's version whenever its cells change: leaderboards only compare results of
+the same suite version, and no suite mixes task versions.
 
 ``--quick`` (:func:`quick`) keeps every cell but runs 2 episodes of 100 steps each: a smoke test of
 the whole protocol, not a score.
@@ -16,13 +18,15 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
-from tensegrity_bench.envs.tensegrity_env import EPISODE_STEPS
+from tensegrity_bench.envs.tensegrity_env import EPISODE_STEPS, LATEST_VERSION
 from tensegrity_bench.perturbations import PERTURBATIONS
 
 TASKS = ("tracking", "turn-ccw", "turn-cw")
 TRACKING_OFFSETS_DEG = (-30.0, -15.0, 0.0, 15.0, 30.0)  # waypoint offsets of the nominal suite (paper Fig. 5a)
 QUICK_EPISODES = 2
 QUICK_STEPS = 100
+V1_TRACKING_STEPS = 1000  # 20 s: Tracking-v1's time limit (authors' code)
+V1_TURNING_STEPS = 500  # 10 s: the fixed window v1 turning is scored over (the authors' evaluation episodes)
 
 
 @dataclass(frozen=True)
@@ -37,6 +41,7 @@ class Cell:
     steps: int = EPISODE_STEPS
     offset_deg: float | None = None  # tracking waypoint offset; None draws it per episode
     trajectory: str | None = None  # trajectory suite: the waypoint sequence name
+    version: int = LATEST_VERSION  # the task version (env id tbench/<Task>-v<version>)
 
     @property
     def key(self) -> str:
@@ -68,9 +73,16 @@ class Suite:
 
     def tasks(self) -> set[str]:
         """Primitive tasks whose policies this suite needs."""
-        return {c.task for c in self.cells} | (
-            {"tracking", "turn-ccw", "turn-cw"} if self.name == "trajectory" else set()
-        )
+        composed = any(c.trajectory for c in self.cells)
+        return {c.task for c in self.cells} | (set(TASKS) if composed else set())
+
+    @property
+    def task_version(self) -> int:
+        """The one task version of every cell (no suite mixes versions)."""
+        versions = {c.version for c in self.cells}
+        if len(versions) != 1:
+            raise ValueError(f"suite {self.name!r} mixes task versions {sorted(versions)}")
+        return versions.pop()
 
 
 SUITES: dict[str, Callable[[], Suite]] = {}
@@ -103,47 +115,67 @@ def quick(suite: Suite) -> Suite:
     return replace(suite, cells=cells)
 
 
-@register_suite("nominal")
-def nominal() -> Suite:
-    """3-bar, no perturbation: tracking at five waypoint offsets, both turning directions."""
-    cells = tuple(Cell("tracking", 3, offset_deg=o, episodes=20) for o in TRACKING_OFFSETS_DEG)
-    cells += (Cell("turn-ccw", 3, episodes=20), Cell("turn-cw", 3, episodes=20))
-    return Suite("nominal", 1, cells, "paper Fig. 5: tracking dispersion per waypoint offset, yaw rates")
+def _steps(task: str, version: int) -> int:
+    if version == 0:
+        return EPISODE_STEPS
+    return V1_TRACKING_STEPS if task == "tracking" else V1_TURNING_STEPS
 
 
-@register_suite("robustness")
-def robustness() -> Suite:
-    """3-bar, every perturbation family x every level x the three tasks (paper Fig. 8)."""
+def _nominal(version: int) -> tuple[Cell, ...]:
     cells = tuple(
-        Cell(task, 3, name, level, episodes=10)
+        Cell("tracking", 3, offset_deg=o, episodes=20, steps=_steps("tracking", version), version=version)
+        for o in TRACKING_OFFSETS_DEG
+    )
+    return cells + tuple(Cell(t, 3, episodes=20, steps=_steps(t, version), version=version) for t in TASKS[1:])
+
+
+def _robustness(version: int) -> tuple[Cell, ...]:
+    return tuple(
+        Cell(task, 3, name, level, episodes=10, steps=_steps(task, version), version=version)
         for name in ("stiffness", "obs_noise", "slope", "dynamic_stiffness", "actuation_bias")
         for level in PERTURBATIONS[name].levels
         for task in TASKS
     )
-    return Suite("robustness", 1, cells, "paper Fig. 8: the five perturbation families at their levels")
 
 
-@register_suite("cross-morphology")
-def cross_morphology() -> Suite:
-    """The same tracking policy on 3, 4 and 5 bars, 100 trials each from random poses (paper Fig. 7)."""
-    cells = tuple(Cell("tracking", bars, episodes=100) for bars in (3, 4, 5))
-    return Suite("cross-morphology", 1, cells, "paper Fig. 7: zero-shot transfer of a 3-bar graph policy")
+def _cross_morphology(version: int) -> tuple[Cell, ...]:
+    steps = _steps("tracking", version)
+    return tuple(Cell("tracking", bars, episodes=100, steps=steps, version=version) for bars in (3, 4, 5))
 
 
-@register_suite("trajectory")
-def trajectory() -> Suite:
-    """Infinity, spiral and six-petal flower waypoint sequences, composed from the three primitives."""
+def _trajectory(version: int) -> tuple[Cell, ...]:
     from tensegrity_bench.evaluation.trajectory import TRAJECTORIES, TRAJECTORY_STEPS
 
-    cells = tuple(Cell("tracking", 3, episodes=3, steps=TRAJECTORY_STEPS, trajectory=name) for name in TRAJECTORIES)
-    return Suite("trajectory", 1, cells, "paper Fig. 6: a planner switching primitives along waypoints")
+    return tuple(
+        Cell("tracking", 3, episodes=3, steps=TRAJECTORY_STEPS, trajectory=name, version=version)
+        for name in TRAJECTORIES
+    )
 
 
-@register_suite("hardware")
-def hardware() -> Suite:
-    """Physical-robot trials (``tbench hw eval``): one trial per primitive on the 3-bar robot.
+def _hardware(version: int) -> tuple[Cell, ...]:
+    return tuple(Cell(task, 3, episodes=1, steps=_steps(task, version), version=version) for task in TASKS)
 
-    A hardware results file holds the one cell of its task; the board accepts any of these cells.
-    """
-    cells = tuple(Cell(task, 3, episodes=1) for task in TASKS)
-    return Suite("hardware", 1, cells, "paper Sec. V-F: sim-to-real trials of the three primitives")
+
+_DESCRIPTIONS = {
+    "nominal": (_nominal, "paper Fig. 5: tracking dispersion per waypoint offset, yaw rates"),
+    "robustness": (_robustness, "paper Fig. 8: the five perturbation families at their levels"),
+    "cross-morphology": (_cross_morphology, "paper Fig. 7: zero-shot transfer of a 3-bar graph policy"),
+    "trajectory": (_trajectory, "paper Fig. 6: a planner switching primitives along waypoints"),
+    "hardware": (_hardware, "paper Sec. V-F: sim-to-real trials of the three primitives"),
+}
+
+
+def _register_both(name: str) -> None:
+    """``name`` on the v1 tasks (suite version 2) and ``name-v0`` on the v0 tasks (suite version 1)."""
+    build, description = _DESCRIPTIONS[name]
+    register_suite(name)(lambda: Suite(name, 2, build(1), description))
+    register_suite(f"{name}-v0")(lambda: Suite(f"{name}-v0", 1, build(0), f"{description} (v0 tasks)"))
+
+
+for _name in _DESCRIPTIONS:
+    _register_both(_name)
+
+
+def v0_name(name: str) -> str:
+    """The v0 suite a results file of suite ``name`` at suite version 1 belongs to (results before v1)."""
+    return name if name.endswith("-v0") else f"{name}-v0"

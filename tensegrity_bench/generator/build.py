@@ -15,10 +15,17 @@ import mujoco
 import numpy as np
 
 from tensegrity_bench.atomic import atomic_path
-from tensegrity_bench.generator.formfind import ACTIVE, PASSIVE, FormFound, form_find, min_rod_clearance
+from tensegrity_bench.generator.formfind import (
+    ACTIVE,
+    PASSIVE,
+    FormFound,
+    form_find,
+    min_rod_clearance,
+    nominal_setpoints,
+)
 from tensegrity_bench.generator.graph import build_graph
-from tensegrity_bench.generator.mjcf import build_mjcf, nominal_setpoints
-from tensegrity_bench.generator.pose import place_on_face, resting_faces, rod_frames
+from tensegrity_bench.generator.mjcf import build_mjcf
+from tensegrity_bench.generator.pose import place_on_face, resting_faces, rod_frames, rotation_to_quat
 from tensegrity_bench.generator.spec import PrismSpec, SpecError
 
 SETTLED_DRIFT = 1e-2  # m, largest end-cap drift over DRIFT_WINDOW accepted as "at rest" after settling
@@ -89,6 +96,28 @@ def _settle(model: mujoco.MjModel, qpos: np.ndarray, setpoints: np.ndarray, seco
     return settled, drift
 
 
+def _frames_like(
+    placed: np.ndarray, reference: np.ndarray, reference_quat: np.ndarray, spec: PrismSpec
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rod frames of a placement: the reference placement's frames moved by the same rigid motion.
+
+    Off-axis cable sites are fixed in each rod's frame, so the frame's spin about the rod axis must
+    follow the placement. Cables on the axis (v0) leave the spin free: those keep the smallest
+    rotation of :func:`rod_frames`, as v0 models always had.
+    """
+    pos, quat = rod_frames(placed, spec.bars)
+    if spec.sites_on_axis:
+        return pos, quat
+    a, b = reference - reference.mean(axis=0), placed - placed.mean(axis=0)
+    u, _, vt = np.linalg.svd(b.T @ a)  # Kabsch: the rotation taking reference onto placed
+    turn = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+    for i in range(spec.bars):
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, reference_quat[i])
+        quat[i] = rotation_to_quat(turn @ rot.reshape(3, 3))
+    return pos, quat
+
+
 def generate(spec: PrismSpec) -> Morphology:
     """Form-find ``spec``, settle it on each resting face and build its MJCF and graph.
 
@@ -120,7 +149,7 @@ def generate(spec: PrismSpec) -> Morphology:
     rest_qpos: list[np.ndarray] = []
     worst_drift = 0.0
     for placed in placements:
-        pos, quat = rod_frames(placed, spec.bars)
+        pos, quat = _frames_like(placed, placements[0], quat0, spec)
         qpos = np.concatenate([np.concatenate([p, q]) for p, q in zip(pos, quat, strict=True)])
         settled, drift = _settle(model, qpos, setpoints, spec.settle_time)
         worst_drift = max(worst_drift, drift)

@@ -161,3 +161,56 @@ def min_rod_clearance(nodes: np.ndarray, bars: int) -> float:
             dist = segment_distance(nodes[2 * i], nodes[2 * i + 1], nodes[2 * j], nodes[2 * j + 1])
             best = min(best, dist)
     return best
+
+
+def cable_site(spec: PrismSpec, nodes: np.ndarray, cap: int, other: int) -> np.ndarray:
+    """Where the cable from end cap ``cap`` to end cap ``other`` attaches, in the frame of ``nodes``.
+
+    The site lies on the circle of radius ``cable_site_offset`` about the rod axis,
+    ``cable_site_inset`` in from the cap centre, at the point of that circle facing the cable's
+    other end (FIDELITY.md row 2: the authors' sites sit 0.0675 m off the axis, 0.668 m from the
+    rod centre). With both values 0 it is the cap centre. The rule only uses the pose, so it works
+    for every N and both cable types, and it commutes with any rigid motion of ``nodes``.
+    """
+    centre = nodes[cap]
+    if spec.sites_on_axis:
+        return centre.copy()
+    axis = centre - nodes[cap ^ 1]  # rod i joins caps 2i and 2i + 1: the partner is cap ^ 1
+    axis /= np.linalg.norm(axis)
+    centre = centre - spec.cable_site_inset * axis
+    toward = nodes[other] - centre
+    radial = toward - (toward @ axis) * axis
+    return centre + spec.cable_site_offset * radial / np.linalg.norm(radial)
+
+
+def member_lengths(spec: PrismSpec, form: FormFound) -> np.ndarray:
+    """Length of each member in the rest shape as MuJoCo measures it, m.
+
+    Rods: cap centre to cap centre. Cables: site to site (:func:`cable_site`), which is what the
+    tendon length, the servo command and the spring's rest length refer to.
+    """
+    out = form.lengths.copy()
+    for idx, m in enumerate(form.members):
+        if m.kind != ROD:
+            a, b = cable_site(spec, form.nodes, m.a, m.b), cable_site(spec, form.nodes, m.b, m.a)
+            out[idx] = float(np.linalg.norm(b - a))
+    return out
+
+
+def passive_rest_lengths(spec: PrismSpec, form: FormFound) -> np.ndarray:
+    """Unstretched length L0 of each member (m): passive L - T/k; others their rest-shape length."""
+    out = member_lengths(spec, form)
+    for idx, m in enumerate(form.members):
+        if m.kind == PASSIVE:
+            out[idx] -= form.forces[idx] / spec.passive_stiffness
+    return out
+
+
+def nominal_setpoints(spec: PrismSpec, form: FormFound) -> np.ndarray:
+    """Servo length command of each active cable that holds the rest shape's tension (m).
+
+    The servo pulls with ``gain * (L - command)``, so the command sits ``T / gain`` below the
+    rest-shape length L (site to site). This is v0's nominal balanced length l0.
+    """
+    active = [idx for idx, m in enumerate(form.members) if m.kind == ACTIVE]
+    return member_lengths(spec, form)[active] - form.forces[active] / spec.servo_gain

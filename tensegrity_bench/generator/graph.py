@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from tensegrity_bench.generator.formfind import ACTIVE, ROD, FormFound
-from tensegrity_bench.generator.mjcf import nominal_setpoints, passive_rest_lengths
+from tensegrity_bench.generator.formfind import member_lengths, nominal_setpoints, passive_rest_lengths
 from tensegrity_bench.generator.spec import PrismSpec
 
 GRAPH_FORMAT = 1  # bump when the JSON layout changes
@@ -22,6 +22,7 @@ EDGE_TYPES = (ROD, "passive", ACTIVE)  # one-hot order of edge types
 def build_graph(spec: PrismSpec, form: FormFound) -> dict[str, Any]:
     """The graph as a JSON-ready dict (see module docstring for the edge order)."""
     rest = passive_rest_lengths(spec, form)
+    lengths = member_lengths(spec, form)
     setpoint = dict(
         zip([idx for idx, m in enumerate(form.members) if m.kind == ACTIVE], nominal_setpoints(spec, form), strict=True)
     )
@@ -44,7 +45,7 @@ def build_graph(spec: PrismSpec, form: FormFound) -> dict[str, Any]:
                 "src": src,
                 "dst": dst,
                 "type": m.kind,
-                "length": round(float(form.lengths[idx]), 6),
+                "length": round(float(lengths[idx]), 6),
                 "rest_length": round(float(setpoint.get(idx, rest[idx])), 6),
                 "force": round(float(form.forces[idx]), 4),
             }

@@ -17,9 +17,17 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 
+import mujoco
 import numpy as np
 
-from tensegrity_bench.generator.formfind import ACTIVE, PASSIVE, FormFound
+from tensegrity_bench.generator.formfind import (
+    ACTIVE,
+    PASSIVE,
+    FormFound,
+    cable_site,
+    nominal_setpoints,
+    passive_rest_lengths,
+)
 from tensegrity_bench.generator.spec import PrismSpec
 
 HOUSING_RADIUS = 0.045  # m, motor housing cylinder radius (visual and inertia only)
@@ -74,7 +82,11 @@ def build_mjcf(
         cone="elliptic",
         iterations="100",
     )
-    _sub(root, "size", memory="4M")
+    speed_limit = spec.motor_noload_speed > 0
+    if speed_limit:  # per-actuator (no-load speed, force floor) of the torque-speed limit
+        _sub(root, "size", memory="4M", nuser_actuator="2")
+    else:
+        _sub(root, "size", memory="4M")
     _sub(root, "statistic", center="0 0 0.4", extent="2")
     visual = _sub(root, "visual")
     _sub(visual, "global", offwidth="1280", offheight="720")
@@ -117,6 +129,8 @@ def build_mjcf(
     _sub(world, "camera", name="track", mode="trackcom", pos="0 -3.2 1.9", xyaxes="1 0 0 0 0.5 0.866")
 
     # Robot: one free body per rod, local z from cap 2i to cap 2i+1.
+    site_of = cable_site_names(form) if not spec.sites_on_axis else {}
+    caps_world = _caps_of_frames(rod_pos, rod_quat, half)
     for i in range(n):
         body = _sub(world, "body", name=f"rod_{i}", pos=nums(rod_pos[i]), quat=nums(rod_quat[i]))
         _sub(body, "freejoint", name=f"rod_{i}")
@@ -155,6 +169,11 @@ def build_mjcf(
                 rgba=CAP_RGBA,
             )
             _sub(body, "site", name=f"cap_{k}", pos=f"0 0 {num(z)}")
+        rot = _quat_to_mat(rod_quat[i])
+        for (cap, other), site in site_of.items():
+            if cap // 2 == i:
+                local = rot.T @ (cable_site(spec, caps_world, cap, other) - rod_pos[i])
+                _sub(body, "site", name=site, pos=nums(local))
 
     tendon = _sub(root, "tendon")
     actuator = _sub(root, "actuator")
@@ -177,10 +196,11 @@ def build_mjcf(
             cable = _sub(tendon, "spatial", name=m.cable_name, width="0.008", rgba=ACTIVE_RGBA)
         else:
             continue
-        _sub(cable, "site", site=f"cap_{m.a}")
-        _sub(cable, "site", site=f"cap_{m.b}")
+        _sub(cable, "site", site=site_of.get((m.a, m.b), f"cap_{m.a}"))
+        _sub(cable, "site", site=site_of.get((m.b, m.a), f"cap_{m.b}"))
     for m in form.members:
         if m.kind == ACTIVE:
+            limit = {"user": f"{num(spec.motor_noload_speed)} {num(spec.motor_force_floor)}"} if speed_limit else {}
             _sub(
                 actuator,
                 "general",
@@ -194,6 +214,7 @@ def build_mjcf(
                 biasprm=f"0 {num(-kp)} {num(-kv)}",
                 ctrlrange=f"{num(spec.active_length_min)} {num(spec.active_length_max)}",
                 forcerange=f"{num(-spec.servo_force_max)} 0",
+                **limit,
             )
 
     # End-cap velocities, world frame, computed by MuJoCo in the velocity stage (3 values per cap).
@@ -211,20 +232,26 @@ def build_mjcf(
     return header + ET.tostring(root, encoding="unicode") + "\n"
 
 
-def passive_rest_lengths(spec: PrismSpec, form: FormFound) -> np.ndarray:
-    """Unstretched length L0 of each member (m): passive L - T/k; others their rest-shape length."""
-    out = form.lengths.copy()
-    for idx, m in enumerate(form.members):
-        if m.kind == PASSIVE:
-            out[idx] = form.lengths[idx] - form.forces[idx] / spec.passive_stiffness
-    return out
+def cable_site_names(form: FormFound) -> dict[tuple[int, int], str]:
+    """Site name of each cable end, keyed (cap, other cap): ``cap_{k}_to_{j}``."""
+    return {
+        (cap, other): f"cap_{cap}_to_{other}"
+        for m in form.members
+        if m.kind in (ACTIVE, PASSIVE)
+        for cap, other in ((m.a, m.b), (m.b, m.a))
+    }
 
 
-def nominal_setpoints(spec: PrismSpec, form: FormFound) -> np.ndarray:
-    """Servo length command of each active cable that holds the rest shape's tension (m).
+def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
+    out = np.empty(9)
+    mujoco.mju_quat2Mat(out, np.asarray(quat, dtype=float))
+    return out.reshape(3, 3)
 
-    The servo pulls with ``gain * (L - command)``, so the command sits ``T / gain`` below the
-    rest-shape length L. This is the paper's nominal balanced length l0.
-    """
-    active = [idx for idx, m in enumerate(form.members) if m.kind == ACTIVE]
-    return form.lengths[active] - form.forces[active] / spec.servo_gain
+
+def _caps_of_frames(rod_pos: np.ndarray, rod_quat: np.ndarray, half: float) -> np.ndarray:
+    """(2N, 3) cap centres of rods at ``rod_pos`` / ``rod_quat`` (local z from cap 2i to 2i+1)."""
+    caps = np.zeros((2 * len(rod_pos), 3))
+    for i, (pos, quat) in enumerate(zip(rod_pos, rod_quat, strict=True)):
+        axis = _quat_to_mat(quat)[:, 2]
+        caps[2 * i], caps[2 * i + 1] = pos - half * axis, pos + half * axis
+    return caps

@@ -16,6 +16,7 @@ from typing import Any
 
 MIN_BARS = 3  # a 2-bar "prism" has no polygon faces
 MAX_BARS = 12  # the issue's range; larger N gives rings shorter than the command range
+PHYSICS = ("v1", "v0")  # physics variants of a family TOML, default first (v1: the authors' released code)
 
 
 class SpecError(ValueError):
@@ -52,6 +53,10 @@ class PrismSpec:
     servo_damping: float
     servo_force_max: float
     servo_filter_tau: float
+    motor_noload_speed: float
+    motor_force_floor: float
+    cable_site_offset: float
+    cable_site_inset: float
     friction: tuple[float, float, float]
     timestep: float
     substeps: int
@@ -64,6 +69,11 @@ class PrismSpec:
     def control_dt(self) -> float:
         """Seconds per control step (timestep x substeps; 20 ms = 50 Hz by default)."""
         return self.timestep * self.substeps
+
+    @property
+    def sites_on_axis(self) -> bool:
+        """Cables end at the cap centres (v0) rather than on sites off the rod axis (v1)."""
+        return self.cable_site_offset == 0 and self.cable_site_inset == 0
 
     @property
     def rod_total_mass(self) -> float:
@@ -100,6 +110,10 @@ _NON_NEGATIVE = {
     "passive_damping",
     "servo_damping",
     "settle_time",
+    "motor_noload_speed",
+    "motor_force_floor",
+    "cable_site_offset",
+    "cable_site_inset",
 }
 
 
@@ -131,6 +145,14 @@ def _validate(spec: PrismSpec) -> None:
             f"lateral_width must be between 4 x cap_radius = {4 * spec.cap_radius} and rod_length = "
             f"{spec.rod_length} m, got {spec.lateral_width}"
         )
+    if spec.cable_site_offset > spec.cap_radius:
+        raise SpecError(f"cable_site_offset must be <= cap_radius = {spec.cap_radius}, got {spec.cable_site_offset}")
+    if spec.cable_site_inset >= spec.rod_length / 2:
+        raise SpecError(f"cable_site_inset must be < rod_length / 2 = {spec.rod_length / 2}, got {spec.cable_site_inset}")
+    if spec.motor_force_floor >= spec.servo_force_max:
+        raise SpecError(
+            f"motor_force_floor must be < servo_force_max = {spec.servo_force_max}, got {spec.motor_force_floor}"
+        )
     if spec.rod_radius >= spec.cap_radius:
         raise SpecError(f"rod_radius must be < cap_radius = {spec.cap_radius}, got {spec.rod_radius}")
 
@@ -158,29 +180,37 @@ def _coerce(name: str, raw: Any) -> Any:
     raise SpecError(f"{name} must be {expected}, got {raw!r}")
 
 
-def load_spec(family: str = "prism", overrides: dict[str, Any] | None = None) -> PrismSpec:
+def load_spec(family: str = "prism", overrides: dict[str, Any] | None = None, physics: str = PHYSICS[0]) -> PrismSpec:
     """Read a family's TOML defaults and apply overrides (TOML-typed values or strings).
 
-    Precedence, lowest first: the family table, its ``by_bars.N`` table for the chosen N, then
-    ``overrides``.
+    Precedence, lowest first: the family table, its ``by_bars.N`` table for the chosen N, the
+    ``physics`` variant's table (``[prism.v0]``; v1 is the family table itself) and its own
+    ``by_bars.N``, then ``overrides``.
 
     Raises:
-        SpecError: unknown family or key, or a value of the wrong type or range.
+        SpecError: unknown family, physics variant or key, or a value of the wrong type or range.
     """
+    if physics not in PHYSICS:
+        raise SpecError(f"unknown physics variant {physics!r}; known: {', '.join(PHYSICS)}")
     path = family_dir() / f"{family}.toml"
     if not path.is_file():
         known = sorted(p.stem for p in family_dir().glob("*.toml"))
         raise SpecError(f"unknown morphology family {family!r}; known: {', '.join(known)}")
     with path.open("rb") as fh:
         table = dict(tomllib.load(fh).get(family, {}))
-    by_bars = table.pop("by_bars", {})
+    variants = {name: dict(table.pop(name, {})) for name in PHYSICS[1:]}
+    variant = variants.get(physics, {})
+    by_bars, variant_by_bars = table.pop("by_bars", {}), variant.pop("by_bars", {})
     for key in overrides or {}:
         if key not in _FIELDS:
             raise SpecError(f"unknown spec key {key!r}; known keys: {', '.join(_FIELDS)}")
     merged: dict[str, Any] = dict(table)
     if "bars" in (overrides or {}):
         merged["bars"] = _coerce("bars", overrides["bars"])
-    merged.update(by_bars.get(str(merged.get("bars")), {}))
+    bars_key = str(merged.get("bars"))
+    merged.update(by_bars.get(bars_key, {}))
+    merged.update(variant)
+    merged.update(variant_by_bars.get(bars_key, {}))
     merged.update(overrides or {})
     missing = [name for name in _FIELDS if name not in merged]
     if missing:
