@@ -33,6 +33,7 @@ test: setup
 
 morphologies: setup
 	$(BIN)/tbench generate --bars 3,4,5 --out morphologies
+	$(BIN)/tbench generate --bars 3,4,5 --physics v0 --out morphologies/v0
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache

@@ -1,5 +1,8 @@
 """A probe for the budget question, loaded as a tbench plugin: turning with the yaw term in degrees.
 
+A v0 probe (its tasks are registered at version 0, so they run on the v0 physics); it is what
+showed v0's misprinted turning reward (see ../shared/FIDELITY.md row 1). v1 needs no probe.
+
 Not a benchmark task. The paper's turning reward r = d (psi_t+1 - psi_t) + P(p_t+1) - P(p_t) - c
 is what the ``turn-ccw`` task and every suite use, with psi in radians as the formula reads. At
 that scale the yaw term is small beside the drift potential and the control cost, and no policy
@@ -9,7 +12,7 @@ ask whether the term's scale is what stands in the way. Their policies observe a
 ``turn-ccw`` / ``turn-cw`` policies do, so the nominal suite scores them on the real tasks:
 
     TBENCH_PLUGINS=baselines/turn_probe.py tbench train --task turn-ccw-deg --out runs/g-sac-2-turn-ccw-deg-3bar-s0
-    tbench eval --policy turn-ccw=runs/g-sac-2-turn-ccw-deg-3bar-s0/policy.pt --suite nominal --task turn-ccw
+    tbench eval --policy turn-ccw=runs/g-sac-2-turn-ccw-deg-3bar-s0/policy.pt --suite nominal-v0 --task turn-ccw
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 <mujoco model="tbench_prism3">
   <compiler angle="radian" autolimits="true" />
   <option timestep="0.001" integrator="implicitfast" solver="Newton" cone="elliptic" iterations="100" />
-  <size memory="4M" />
+  <size memory="4M" nuser_actuator="2" />
   <statistic center="0 0 0.4" extent="2" />
   <visual>
     <global offwidth="1280" offheight="720" />
@@ -30,6 +30,12 @@
       <geom name="cap_1" type="sphere" pos="0 0 0.688" size="0.0675" mass="0.5" rgba="0.15 0.15 0.15 1" />
       <geom name="housing_1" type="cylinder" pos="0 0 0.568" size="0.045 0.04" mass="1" contype="0" conaffinity="0" rgba="0.15 0.15 0.15 1" />
       <site name="cap_1" pos="0 0 0.688" />
+      <site name="cap_0_to_3" pos="0.047085 0.048365 -0.668" />
+      <site name="cap_1_to_4" pos="-0.008427 -0.066972 0.668" />
+      <site name="cap_0_to_2" pos="-0.065786 -0.015113 -0.668" />
+      <site name="cap_0_to_4" pos="-0.008427 -0.066972 -0.668" />
+      <site name="cap_1_to_3" pos="0.047085 0.048365 0.668" />
+      <site name="cap_1_to_5" pos="-0.029228 0.060844 0.668" />
     </body>
     <body name="rod_1" pos="0.028665 0.01508 0.250942" quat="0.795811 -0.48348 0.364599 0">
       <freejoint name="rod_1" />
@@ -40,6 +46,12 @@
       <geom name="cap_3" type="sphere" pos="0 0 0.688" size="0.0675" mass="0.5" rgba="0.15 0.15 0.15 1" />
       <geom name="housing_3" type="cylinder" pos="0 0 0.568" size="0.045 0.04" mass="1" contype="0" conaffinity="0" rgba="0.15 0.15 0.15 1" />
       <site name="cap_3" pos="0 0 0.688" />
+      <site name="cap_3_to_0" pos="0.060847 -0.029221 0.668" />
+      <site name="cap_2_to_5" pos="-0.030946 0.059988 -0.668" />
+      <site name="cap_2_to_0" pos="0.060847 -0.029221 -0.668" />
+      <site name="cap_2_to_4" pos="-0.006519 -0.067184 -0.668" />
+      <site name="cap_3_to_1" pos="-0.066971 -0.008435 0.668" />
+      <site name="cap_3_to_5" pos="-0.030946 0.059988 0.668" />
     </body>
     <body name="rod_2" pos="-0.106978 -0.004041 0.38523" quat="0.51874 -0.841693 -0.149875 0">
       <freejoint name="rod_2" />
@@ -50,53 +62,59 @@
       <geom name="cap_5" type="sphere" pos="0 0 0.688" size="0.0675" mass="0.5" rgba="0.15 0.15 0.15 1" />
       <geom name="housing_5" type="cylinder" pos="0 0 0.568" size="0.045 0.04" mass="1" contype="0" conaffinity="0" rgba="0.15 0.15 0.15 1" />
       <site name="cap_5" pos="0 0 0.688" />
+      <site name="cap_5_to_2" pos="-0.048077 0.04738 0.668" />
+      <site name="cap_4_to_1" pos="0.009811 -0.066783 -0.668" />
+      <site name="cap_4_to_2" pos="-0.048077 0.04738 -0.668" />
+      <site name="cap_4_to_0" pos="0.027963 0.061436 -0.668" />
+      <site name="cap_5_to_3" pos="0.066085 -0.013748 0.668" />
+      <site name="cap_5_to_1" pos="0.009811 -0.066783 0.668" />
     </body>
   </worldbody>
   <tendon>
-    <spatial name="cable_0_3" stiffness="450" damping="10" springlength="0 0.455414" width="0.008" rgba="0.15 0.35 0.9 1">
-      <site site="cap_0" />
-      <site site="cap_3" />
+    <spatial name="cable_0_3" stiffness="450" damping="100" springlength="0 0.71601" width="0.008" rgba="0.15 0.35 0.9 1">
+      <site site="cap_0_to_3" />
+      <site site="cap_3_to_0" />
     </spatial>
-    <spatial name="cable_2_5" stiffness="450" damping="10" springlength="0 0.455414" width="0.008" rgba="0.15 0.35 0.9 1">
-      <site site="cap_2" />
-      <site site="cap_5" />
+    <spatial name="cable_2_5" stiffness="450" damping="100" springlength="0 0.71601" width="0.008" rgba="0.15 0.35 0.9 1">
+      <site site="cap_2_to_5" />
+      <site site="cap_5_to_2" />
     </spatial>
-    <spatial name="cable_1_4" stiffness="450" damping="10" springlength="0 0.455414" width="0.008" rgba="0.15 0.35 0.9 1">
-      <site site="cap_1" />
-      <site site="cap_4" />
+    <spatial name="cable_1_4" stiffness="450" damping="100" springlength="0 0.71601" width="0.008" rgba="0.15 0.35 0.9 1">
+      <site site="cap_1_to_4" />
+      <site site="cap_4_to_1" />
     </spatial>
     <spatial name="cable_0_2" width="0.008" rgba="0.9 0.15 0.15 1">
-      <site site="cap_0" />
-      <site site="cap_2" />
+      <site site="cap_0_to_2" />
+      <site site="cap_2_to_0" />
     </spatial>
     <spatial name="cable_2_4" width="0.008" rgba="0.9 0.15 0.15 1">
-      <site site="cap_2" />
-      <site site="cap_4" />
+      <site site="cap_2_to_4" />
+      <site site="cap_4_to_2" />
     </spatial>
     <spatial name="cable_0_4" width="0.008" rgba="0.9 0.15 0.15 1">
-      <site site="cap_0" />
-      <site site="cap_4" />
+      <site site="cap_0_to_4" />
+      <site site="cap_4_to_0" />
     </spatial>
     <spatial name="cable_1_3" width="0.008" rgba="0.9 0.15 0.15 1">
-      <site site="cap_1" />
-      <site site="cap_3" />
+      <site site="cap_1_to_3" />
+      <site site="cap_3_to_1" />
     </spatial>
     <spatial name="cable_3_5" width="0.008" rgba="0.9 0.15 0.15 1">
-      <site site="cap_3" />
-      <site site="cap_5" />
+      <site site="cap_3_to_5" />
+      <site site="cap_5_to_3" />
     </spatial>
     <spatial name="cable_1_5" width="0.008" rgba="0.9 0.15 0.15 1">
-      <site site="cap_1" />
-      <site site="cap_5" />
+      <site site="cap_1_to_5" />
+      <site site="cap_5_to_1" />
     </spatial>
   </tendon>
   <actuator>
-    <general name="motor_0_2" tendon="cable_0_2" dyntype="filterexact" dynprm="0.1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" />
-    <general name="motor_2_4" tendon="cable_2_4" dyntype="filterexact" dynprm="0.1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" />
-    <general name="motor_0_4" tendon="cable_0_4" dyntype="filterexact" dynprm="0.1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" />
-    <general name="motor_1_3" tendon="cable_1_3" dyntype="filterexact" dynprm="0.1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" />
-    <general name="motor_3_5" tendon="cable_3_5" dyntype="filterexact" dynprm="0.1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" />
-    <general name="motor_1_5" tendon="cable_1_5" dyntype="filterexact" dynprm="0.1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" />
+    <general name="motor_0_2" tendon="cable_0_2" dyntype="filterexact" dynprm="1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" user="0.17 4" />
+    <general name="motor_2_4" tendon="cable_2_4" dyntype="filterexact" dynprm="1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" user="0.17 4" />
+    <general name="motor_0_4" tendon="cable_0_4" dyntype="filterexact" dynprm="1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" user="0.17 4" />
+    <general name="motor_1_3" tendon="cable_1_3" dyntype="filterexact" dynprm="1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" user="0.17 4" />
+    <general name="motor_3_5" tendon="cable_3_5" dyntype="filterexact" dynprm="1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" user="0.17 4" />
+    <general name="motor_1_5" tendon="cable_1_5" dyntype="filterexact" dynprm="1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" user="0.17 4" />
   </actuator>
   <sensor>
     <framelinvel name="cap_0_vel" objtype="site" objname="cap_0" />
@@ -107,12 +125,12 @@
     <framelinvel name="cap_5_vel" objtype="site" objname="cap_5" />
   </sensor>
   <keyframe>
-    <key name="home" qpos="0.092821 -0.002431 0.431866 0.84289 -0.466114 -0.132767 0.233767 0.03264 0.019649 0.232119 0.761151 -0.402859 0.46686 0.200986 -0.109905 -0.003502 0.384144 0.497042 -0.738348 -0.43046 -0.149985" act="0.724008 0.724008 0.724008 0.724008 0.724008 0.724008" ctrl="0.724008 0.724008 0.724008 0.724008 0.724008 0.724008" />
-    <key name="rest_0" qpos="0.092821 -0.002431 0.431866 0.84289 -0.466114 -0.132767 0.233767 0.03264 0.019649 0.232119 0.761151 -0.402859 0.46686 0.200986 -0.109905 -0.003502 0.384144 0.497042 -0.738348 -0.43046 -0.149985" act="0.724008 0.724008 0.724008 0.724008 0.724008 0.724008" ctrl="0.724008 0.724008 0.724008 0.724008 0.724008 0.724008" />
-    <key name="rest_1" qpos="0.03264 0.019649 0.232119 0.761135 -0.402828 0.466886 0.201046 -0.109904 -0.003504 0.384144 0.497032 -0.738312 -0.430521 -0.150019 0.092822 -0.00243 0.431866 0.84287 -0.466123 -0.132734 0.233838" act="0.724008 0.724008 0.724008 0.724008 0.724008 0.724008" ctrl="0.724008 0.724008 0.724008 0.724008 0.724008 0.724008" />
-    <key name="rest_2" qpos="0.109904 0.003504 0.384144 0.802352 -0.515634 0.060564 0.294424 -0.03264 -0.019649 0.232119 0.602738 -0.728756 0.29776 -0.130229 -0.092822 0.00243 0.431866 0.469744 -0.611461 -0.625481 -0.119289" act="0.724008 0.724008 0.724008 0.724008 0.724008 0.724008" ctrl="0.724008 0.724008 0.724008 0.724008 0.724008 0.724008" />
-    <key name="rest_3" qpos="-0.109904 -0.003505 0.384144 0.497039 -0.738339 -0.430476 -0.149994 0.092822 -0.002432 0.431866 0.842886 -0.466115 -0.132761 0.23378 0.03264 0.019647 0.232119 0.761145 -0.402845 0.466872 0.201012" act="0.724008 0.724008 0.724008 0.724008 0.724008 0.724008" ctrl="0.724008 0.724008 0.724008 0.724008 0.724008 0.724008" />
-    <key name="rest_4" qpos="-0.092819 0.002431 0.431866 0.469752 -0.61151 -0.625433 -0.119257 0.109907 0.003503 0.384144 0.802368 -0.515637 0.06054 0.294379 -0.032638 -0.019649 0.232119 0.602746 -0.728736 0.29781 -0.130194" act="0.724008 0.724008 0.724008 0.724008 0.724008 0.724008" ctrl="0.724008 0.724008 0.724008 0.724008 0.724008 0.724008" />
-    <key name="rest_5" qpos="-0.032638 -0.019648 0.232119 0.602745 -0.728738 0.297805 -0.130198 -0.092819 0.002432 0.431866 0.469752 -0.61151 -0.625433 -0.119257 0.109907 0.003504 0.384144 0.802362 -0.515635 0.060551 0.294396" act="0.724008 0.724008 0.724008 0.724008 0.724008 0.724008" ctrl="0.724008 0.724008 0.724008 0.724008 0.724008 0.724008" />
+    <key name="home" qpos="0.117145 -0.002266 0.431661 0.874612 -0.434579 -0.214883 0.004448 0.047508 0.021742 0.215383 0.77945 -0.492365 0.387305 0.005465 -0.104508 0.006476 0.385047 0.518263 -0.845019 -0.130591 0.0171" act="0.597408 0.597408 0.597408 0.597408 0.597408 0.597408" ctrl="0.597408 0.597408 0.597408 0.597408 0.597408 0.597408" />
+    <key name="rest_0" qpos="0.117145 -0.002266 0.431661 0.874612 -0.434579 -0.214883 0.004448 0.047508 0.021742 0.215383 0.77945 -0.492365 0.387305 0.005465 -0.104508 0.006476 0.385047 0.518263 -0.845019 -0.130591 0.0171" act="0.597408 0.597408 0.597408 0.597408 0.597408 0.597408" ctrl="0.597408 0.597408 0.597408 0.597408 0.597408 0.597408" />
+    <key name="rest_1" qpos="0.047496 0.021724 0.215382 0.62931 -0.173201 0.602022 0.459935 -0.104521 0.006457 0.385046 0.06836 -0.267768 0.812041 0.51402 0.117133 -0.002287 0.43166 0.383459 -0.385161 0.294423 0.786083" act="0.597408 0.597408 0.597408 0.597408 0.597408 0.597408" ctrl="0.597408 0.597408 0.597408 0.597408 0.597408 0.597408" />
+    <key name="rest_2" qpos="0.104513 -0.006482 0.385046 0.846326 -0.518058 -0.022461 0.121831 -0.047503 -0.021749 0.215383 0.623018 -0.562773 0.539313 0.065396 -0.11714 0.002262 0.431661 0.436781 -0.87452 -0.013495 0.21037" act="0.597408 0.597408 0.597408 0.597408 0.597408 0.597408" ctrl="0.597408 0.597408 0.597408 0.597408 0.597408 0.597408" />
+    <key name="rest_3" qpos="-0.104512 0.006482 0.385046 0.244914 -0.257263 -0.815431 -0.457062 0.11714 -0.002262 0.431661 0.712321 -0.227077 -0.428333 -0.507509 0.047504 0.021749 0.215383 0.133564 -0.463004 -0.421967 -0.76794" act="0.597408 0.597408 0.597408 0.597408 0.597408 0.597408" ctrl="0.597408 0.597408 0.597408 0.597408 0.597408 0.597408" />
+    <key name="rest_4" qpos="-0.117133 0.002287 0.43166 0.382093 -0.375302 -0.79001 -0.298393 0.104521 -0.006457 0.385046 0.757969 -0.407264 -0.320976 -0.39572 -0.047496 -0.021724 0.215382 0.166961 -0.624516 -0.466424 -0.603782" act="0.597408 0.597408 0.597408 0.597408 0.597408 0.597408" ctrl="0.597408 0.597408 0.597408 0.597408 0.597408 0.597408" />
+    <key name="rest_5" qpos="-0.047504 -0.021749 0.215383 0.467346 -0.141506 0.766517 0.417152 -0.11714 0.002262 0.431661 0.135679 0.157122 -0.860395 -0.465429 0.104513 -0.006482 0.385046 0.265689 -0.249631 0.454503 0.812724" act="0.597408 0.597408 0.597408 0.597408 0.597408 0.597408" ctrl="0.597408 0.597408 0.597408 0.597408 0.597408 0.597408" />
   </keyframe>
 </mujoco>

@@ -2,7 +2,7 @@
 <mujoco model="tbench_prism4">
   <compiler angle="radian" autolimits="true" />
   <option timestep="0.001" integrator="implicitfast" solver="Newton" cone="elliptic" iterations="100" />
-  <size memory="4M" />
+  <size memory="4M" nuser_actuator="2" />
   <statistic center="0 0 0.4" extent="2" />
   <visual>
     <global offwidth="1280" offheight="720" />
@@ -30,6 +30,12 @@
       <geom name="cap_1" type="sphere" pos="0 0 0.688" size="0.0675" mass="0.5" rgba="0.15 0.15 0.15 1" />
       <geom name="housing_1" type="cylinder" pos="0 0 0.568" size="0.045 0.04" mass="1" contype="0" conaffinity="0" rgba="0.15 0.15 0.15 1" />
       <site name="cap_1" pos="0 0 0.688" />
+      <site name="cap_0_to_3" pos="0.043128 0.051925 -0.668" />
+      <site name="cap_1_to_6" pos="0.017549 -0.065179 0.668" />
+      <site name="cap_0_to_2" pos="-0.06713 -0.007055 -0.668" />
+      <site name="cap_0_to_6" pos="0.017549 -0.065179 -0.668" />
+      <site name="cap_1_to_3" pos="0.043128 0.051925 0.668" />
+      <site name="cap_1_to_7" pos="-0.058074 0.034404 0.668" />
     </body>
     <body name="rod_1" pos="0.065518 0.01871 0.289624" quat="0.813282 -0.471307 0.341237 0">
       <freejoint name="rod_1" />
@@ -40,6 +46,12 @@
       <geom name="cap_3" type="sphere" pos="0 0 0.688" size="0.0675" mass="0.5" rgba="0.15 0.15 0.15 1" />
       <geom name="housing_3" type="cylinder" pos="0 0 0.568" size="0.045 0.04" mass="1" contype="0" conaffinity="0" rgba="0.15 0.15 0.15 1" />
       <site name="cap_3" pos="0 0 0.688" />
+      <site name="cap_3_to_0" pos="0.062249 -0.026101 0.668" />
+      <site name="cap_2_to_5" pos="-0.014575 0.065908 -0.668" />
+      <site name="cap_2_to_0" pos="0.062249 -0.026101 -0.668" />
+      <site name="cap_2_to_4" pos="-0.035587 -0.057357 -0.668" />
+      <site name="cap_3_to_1" pos="-0.062786 -0.024782 0.668" />
+      <site name="cap_3_to_5" pos="-0.014575 0.065908 0.668" />
     </body>
     <body name="rod_2" pos="-0.158176 0.00775 0.38163" quat="0.521256 -0.824414 0.220531 0">
       <freejoint name="rod_2" />
@@ -50,6 +62,12 @@
       <geom name="cap_5" type="sphere" pos="0 0 0.688" size="0.0675" mass="0.5" rgba="0.15 0.15 0.15 1" />
       <geom name="housing_5" type="cylinder" pos="0 0 0.568" size="0.045 0.04" mass="1" contype="0" conaffinity="0" rgba="0.15 0.15 0.15 1" />
       <site name="cap_5" pos="0 0 0.688" />
+      <site name="cap_5_to_2" pos="0.015035 0.065804 0.668" />
+      <site name="cap_4_to_7" pos="-0.06243 -0.025666 -0.668" />
+      <site name="cap_4_to_2" pos="0.015035 0.065804 -0.668" />
+      <site name="cap_4_to_6" pos="0.062612 -0.02522 -0.668" />
+      <site name="cap_5_to_3" pos="0.035186 -0.057604 0.668" />
+      <site name="cap_5_to_7" pos="-0.06243 -0.025666 0.668" />
     </body>
     <body name="rod_3" pos="-0.065518 -0.01871 0.603754" quat="0.65813 -0.623738 -0.421682 0">
       <freejoint name="rod_3" />
@@ -60,67 +78,73 @@
       <geom name="cap_7" type="sphere" pos="0 0 0.688" size="0.0675" mass="0.5" rgba="0.15 0.15 0.15 1" />
       <geom name="housing_7" type="cylinder" pos="0 0 0.568" size="0.045 0.04" mass="1" contype="0" conaffinity="0" rgba="0.15 0.15 0.15 1" />
       <site name="cap_7" pos="0 0 0.688" />
+      <site name="cap_7_to_4" pos="-0.052289 -0.042687 0.668" />
+      <site name="cap_6_to_1" pos="0.065028 -0.0181 -0.668" />
+      <site name="cap_6_to_4" pos="-0.052289 -0.042687 -0.668" />
+      <site name="cap_6_to_0" pos="-0.033911 0.058364 -0.668" />
+      <site name="cap_7_to_5" pos="0.007624 0.067068 0.668" />
+      <site name="cap_7_to_1" pos="0.065028 -0.0181 0.668" />
     </body>
   </worldbody>
   <tendon>
-    <spatial name="cable_0_3" stiffness="450" damping="10" springlength="0 0.485396" width="0.008" rgba="0.15 0.35 0.9 1">
-      <site site="cap_0" />
-      <site site="cap_3" />
+    <spatial name="cable_0_3" stiffness="450" damping="100" springlength="0 0.755473" width="0.008" rgba="0.15 0.35 0.9 1">
+      <site site="cap_0_to_3" />
+      <site site="cap_3_to_0" />
     </spatial>
-    <spatial name="cable_2_5" stiffness="450" damping="10" springlength="0 0.485396" width="0.008" rgba="0.15 0.35 0.9 1">
-      <site site="cap_2" />
-      <site site="cap_5" />
+    <spatial name="cable_2_5" stiffness="450" damping="100" springlength="0 0.755473" width="0.008" rgba="0.15 0.35 0.9 1">
+      <site site="cap_2_to_5" />
+      <site site="cap_5_to_2" />
     </spatial>
-    <spatial name="cable_4_7" stiffness="450" damping="10" springlength="0 0.485396" width="0.008" rgba="0.15 0.35 0.9 1">
-      <site site="cap_4" />
-      <site site="cap_7" />
+    <spatial name="cable_4_7" stiffness="450" damping="100" springlength="0 0.755473" width="0.008" rgba="0.15 0.35 0.9 1">
+      <site site="cap_4_to_7" />
+      <site site="cap_7_to_4" />
     </spatial>
-    <spatial name="cable_1_6" stiffness="450" damping="10" springlength="0 0.485396" width="0.008" rgba="0.15 0.35 0.9 1">
-      <site site="cap_1" />
-      <site site="cap_6" />
+    <spatial name="cable_1_6" stiffness="450" damping="100" springlength="0 0.755473" width="0.008" rgba="0.15 0.35 0.9 1">
+      <site site="cap_1_to_6" />
+      <site site="cap_6_to_1" />
     </spatial>
     <spatial name="cable_0_2" width="0.008" rgba="0.9 0.15 0.15 1">
-      <site site="cap_0" />
-      <site site="cap_2" />
+      <site site="cap_0_to_2" />
+      <site site="cap_2_to_0" />
     </spatial>
     <spatial name="cable_2_4" width="0.008" rgba="0.9 0.15 0.15 1">
-      <site site="cap_2" />
-      <site site="cap_4" />
+      <site site="cap_2_to_4" />
+      <site site="cap_4_to_2" />
     </spatial>
     <spatial name="cable_4_6" width="0.008" rgba="0.9 0.15 0.15 1">
-      <site site="cap_4" />
-      <site site="cap_6" />
+      <site site="cap_4_to_6" />
+      <site site="cap_6_to_4" />
     </spatial>
     <spatial name="cable_0_6" width="0.008" rgba="0.9 0.15 0.15 1">
-      <site site="cap_0" />
-      <site site="cap_6" />
+      <site site="cap_0_to_6" />
+      <site site="cap_6_to_0" />
     </spatial>
     <spatial name="cable_1_3" width="0.008" rgba="0.9 0.15 0.15 1">
-      <site site="cap_1" />
-      <site site="cap_3" />
+      <site site="cap_1_to_3" />
+      <site site="cap_3_to_1" />
     </spatial>
     <spatial name="cable_3_5" width="0.008" rgba="0.9 0.15 0.15 1">
-      <site site="cap_3" />
-      <site site="cap_5" />
+      <site site="cap_3_to_5" />
+      <site site="cap_5_to_3" />
     </spatial>
     <spatial name="cable_5_7" width="0.008" rgba="0.9 0.15 0.15 1">
-      <site site="cap_5" />
-      <site site="cap_7" />
+      <site site="cap_5_to_7" />
+      <site site="cap_7_to_5" />
     </spatial>
     <spatial name="cable_1_7" width="0.008" rgba="0.9 0.15 0.15 1">
-      <site site="cap_1" />
-      <site site="cap_7" />
+      <site site="cap_1_to_7" />
+      <site site="cap_7_to_1" />
     </spatial>
   </tendon>
   <actuator>
-    <general name="motor_0_2" tendon="cable_0_2" dyntype="filterexact" dynprm="0.1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" />
-    <general name="motor_2_4" tendon="cable_2_4" dyntype="filterexact" dynprm="0.1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" />
-    <general name="motor_4_6" tendon="cable_4_6" dyntype="filterexact" dynprm="0.1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" />
-    <general name="motor_0_6" tendon="cable_0_6" dyntype="filterexact" dynprm="0.1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" />
-    <general name="motor_1_3" tendon="cable_1_3" dyntype="filterexact" dynprm="0.1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" />
-    <general name="motor_3_5" tendon="cable_3_5" dyntype="filterexact" dynprm="0.1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" />
-    <general name="motor_5_7" tendon="cable_5_7" dyntype="filterexact" dynprm="0.1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" />
-    <general name="motor_1_7" tendon="cable_1_7" dyntype="filterexact" dynprm="0.1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" />
+    <general name="motor_0_2" tendon="cable_0_2" dyntype="filterexact" dynprm="1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" user="0.17 4" />
+    <general name="motor_2_4" tendon="cable_2_4" dyntype="filterexact" dynprm="1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" user="0.17 4" />
+    <general name="motor_4_6" tendon="cable_4_6" dyntype="filterexact" dynprm="1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" user="0.17 4" />
+    <general name="motor_0_6" tendon="cable_0_6" dyntype="filterexact" dynprm="1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" user="0.17 4" />
+    <general name="motor_1_3" tendon="cable_1_3" dyntype="filterexact" dynprm="1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" user="0.17 4" />
+    <general name="motor_3_5" tendon="cable_3_5" dyntype="filterexact" dynprm="1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" user="0.17 4" />
+    <general name="motor_5_7" tendon="cable_5_7" dyntype="filterexact" dynprm="1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" user="0.17 4" />
+    <general name="motor_1_7" tendon="cable_1_7" dyntype="filterexact" dynprm="1" gaintype="fixed" gainprm="6667" biastype="affine" biasprm="0 -6667 -133" ctrlrange="0.1 0.8" forcerange="-267 0" user="0.17 4" />
   </actuator>
   <sensor>
     <framelinvel name="cap_0_vel" objtype="site" objname="cap_0" />
@@ -133,14 +157,14 @@
     <framelinvel name="cap_7_vel" objtype="site" objname="cap_7" />
   </sensor>
   <keyframe>
-    <key name="home" qpos="0.120122 0.032516 0.452652 0.874052 -0.456993 -0.104803 0.127303 0.054905 0.040707 0.261383 0.798272 -0.472579 0.368072 0.062883 -0.199931 0.017616 0.378235 0.427525 -0.782016 -0.338633 -0.301664 -0.134191 0.005115 0.565743 0.636189 -0.617367 -0.460829 0.041919" act="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" ctrl="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" />
-    <key name="rest_0" qpos="0.120122 0.032516 0.452652 0.874052 -0.456993 -0.104803 0.127303 0.054905 0.040707 0.261383 0.798272 -0.472579 0.368072 0.062883 -0.199931 0.017616 0.378235 0.427525 -0.782016 -0.338633 -0.301664 -0.134191 0.005115 0.565743 0.636189 -0.617367 -0.460829 0.041919" act="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" ctrl="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" />
-    <key name="rest_1" qpos="0.199931 -0.017616 0.378235 0.667942 -0.335046 0.401899 0.529222 -0.054905 -0.040708 0.261383 0.598638 -0.683469 0.417208 -0.020991 -0.120121 -0.032517 0.452652 0.467342 -0.795162 -0.384567 -0.037657 0.134192 -0.005115 0.565743 0.769552 -0.503568 -0.391041 0.036" act="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" ctrl="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" />
-    <key name="rest_2" qpos="0.054906 0.040709 0.261383 0.798269 -0.472566 0.368089 0.062917 -0.19993 0.017616 0.378235 0.42752 -0.782008 -0.338651 -0.301671 -0.13419 0.005115 0.565743 0.636189 -0.617366 -0.460831 0.041922 0.120123 0.032518 0.452652 0.874046 -0.456998 -0.104783 0.127348" act="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" ctrl="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" />
-    <key name="rest_3" qpos="-0.054906 -0.040709 0.261383 0.598637 -0.683485 0.417181 -0.021012 -0.120123 -0.032518 0.452652 0.46734 -0.795144 -0.384603 -0.037676 0.13419 -0.005115 0.565743 0.769552 -0.503567 -0.391043 0.036001 0.19993 -0.017616 0.378235 0.667934 -0.335042 0.401902 0.529231" act="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" ctrl="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" />
-    <key name="rest_4" qpos="-0.199929 0.017616 0.378235 0.427522 -0.782012 -0.338644 -0.301667 -0.13419 0.005115 0.565743 0.636189 -0.617366 -0.460831 0.041921 0.120123 0.032517 0.452652 0.874047 -0.456997 -0.104785 0.127342 0.054906 0.040708 0.261383 0.798269 -0.472567 0.368088 0.062914" act="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" ctrl="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" />
-    <key name="rest_5" qpos="-0.120121 -0.032517 0.452652 0.467342 -0.795162 -0.384567 -0.037657 0.134192 -0.005115 0.565743 0.769552 -0.503568 -0.391041 0.036 0.199931 -0.017616 0.378235 0.667942 -0.335046 0.401899 0.529222 -0.054905 -0.040708 0.261383 0.598638 -0.683469 0.417208 -0.020991" act="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" ctrl="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" />
-    <key name="rest_6" qpos="-0.134191 0.005115 0.565743 0.636189 -0.617367 -0.460829 0.041919 0.120122 0.032516 0.452652 0.874052 -0.456993 -0.104803 0.127303 0.054905 0.040707 0.261383 0.798272 -0.472579 0.368072 0.062883 -0.199931 0.017616 0.378235 0.427525 -0.782016 -0.338633 -0.301664" act="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" ctrl="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" />
-    <key name="rest_7" qpos="0.134185 -0.005114 0.565743 0.769552 -0.50357 -0.391039 0.035997 0.199925 -0.017615 0.378235 0.667995 -0.335083 0.401868 0.529154 -0.054911 -0.040705 0.261383 0.598638 -0.683475 0.417198 -0.021005 -0.120128 -0.032513 0.452652 0.467341 -0.795162 -0.384567 -0.037661" act="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" ctrl="0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228 0.615228" />
+    <key name="home" qpos="0.109439 0.041 0.407678 0.86355 -0.463338 -0.194648 -0.041364 0.072088 0.036882 0.260312 0.799279 -0.499932 0.331085 -0.040059 -0.229432 0.031448 0.372877 0.520177 -0.835219 0.157296 -0.08416 -0.191912 0.025164 0.515605 0.61364 -0.661609 -0.430107 0.026975" act="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" ctrl="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" />
+    <key name="rest_0" qpos="0.109439 0.041 0.407678 0.86355 -0.463338 -0.194648 -0.041364 0.072088 0.036882 0.260312 0.799279 -0.499932 0.331085 -0.040059 -0.229432 0.031448 0.372877 0.520177 -0.835219 0.157296 -0.08416 -0.191912 0.025164 0.515605 0.61364 -0.661609 -0.430107 0.026975" act="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" ctrl="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" />
+    <key name="rest_1" qpos="0.229459 -0.031445 0.372871 0.818485 -0.429077 0.305882 0.228934 -0.072072 -0.036886 0.260332 0.574545 -0.481541 0.639206 0.171557 -0.109419 -0.041003 0.407692 0.329159 -0.755896 0.419597 0.379755 0.191945 -0.02516 0.515594 0.73576 -0.595066 -0.152242 0.285266" act="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" ctrl="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" />
+    <key name="rest_2" qpos="0.072072 0.036885 0.260333 0.735452 -0.303379 0.517198 0.31556 -0.229461 0.031445 0.372871 0.399221 -0.417168 0.740472 0.34394 -0.191947 0.02516 0.515594 0.173805 -0.621669 0.486052 0.589129 0.109418 0.041003 0.407692 0.747376 -0.49472 0.088387 0.434591" act="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" ctrl="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" />
+    <key name="rest_3" qpos="-0.072076 -0.036887 0.26032 0.440561 -0.151336 0.785847 0.406754 -0.109426 -0.040999 0.407685 0.078781 0.165349 -0.848584 -0.496345 0.191934 -0.025169 0.515602 0.030837 0.337254 -0.513364 -0.788521 0.229453 -0.031459 0.372874 0.562649 -0.193945 0.489954 0.636991" act="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" ctrl="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" />
+    <key name="rest_4" qpos="-0.229429 0.031448 0.372878 0.207243 -0.048983 0.848489 0.484476 -0.191909 0.025163 0.515606 0.339062 0.028088 -0.788625 -0.512171 0.109441 0.041 0.407679 0.168327 0.077036 -0.496624 -0.847995 0.072088 0.036882 0.260311 0.445854 0.02644 0.599041 0.664579" act="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" ctrl="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" />
+    <key name="rest_5" qpos="-0.109421 -0.040993 0.407687 0.28905 -0.224715 -0.834829 -0.411112 0.19194 -0.025161 0.515599 0.623352 -0.175857 -0.588521 -0.48389 0.229457 -0.031449 0.372873 0.419735 -0.400413 -0.342549 -0.739021 -0.072073 -0.036881 0.260324 0.148752 0.300059 0.741906 0.580872" act="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" ctrl="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" />
+    <key name="rest_6" qpos="-0.191948 0.025168 0.515595 0.529746 -0.321607 -0.720616 -0.310886 0.109415 0.041008 0.407692 0.757353 -0.330485 -0.378602 -0.416961 0.072068 0.036892 0.260332 0.483767 -0.575142 -0.169545 -0.637523 -0.229464 0.031453 0.372872 0.08931 -0.420015 -0.738862 -0.519321" act="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" ctrl="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" />
+    <key name="rest_7" qpos="0.191911 -0.025163 0.515605 0.772646 -0.416749 -0.451223 -0.160426 0.229431 -0.031448 0.372877 0.835763 -0.51988 0.085974 -0.15438 -0.072088 -0.036882 0.26031 0.501085 -0.799134 0.042849 -0.329338 -0.10944 -0.041 0.407678 0.466066 -0.642328 -0.578658 -0.188021" act="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" ctrl="0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911 0.487911" />
   </keyframe>
 </mujoco>

@@ -53,7 +53,7 @@ def _key(spec: PrismSpec) -> str:
 def load_morphology(
     bars: int, overrides: tuple[tuple[str, Any], ...] = (), physics: str = PHYSICS[0]
 ) -> LoadedMorphology:
-    """The morphology for ``bars`` rods (the ``physics`` variant's defaults plus ``overrides``), from cache or generated."""
+    """The morphology for ``bars`` rods (``physics`` variant defaults plus ``overrides``), cached or generated."""
     spec = load_spec("prism", {**dict(overrides), "bars": bars}, physics=physics)
     folder = cache_dir() / f"prism{bars}-{_key(spec)}"
     xml_path, graph_path = folder / f"prism{bars}.xml", folder / f"prism{bars}.graph.json"

@@ -191,9 +191,7 @@ class _SB3Deterministic(torch.nn.Module):
         return torch.clamp(self.policy._predict(obs, deterministic=True), -1.0, 1.0)
 
 
-def export_sb3(
-    model: Any, path: str | os.PathLike[str], task: str, bars: int, name: str, version: int = 0
-) -> Path:
+def export_sb3(model: Any, path: str | os.PathLike[str], task: str, bars: int, name: str, version: int = 0) -> Path:
     """Export a Stable-Baselines3 model trained on a flat tbench env (task ``version``) as a policy file (traced)."""
     policy = model.policy.to("cpu").eval()
     dim = int(np.prod(model.observation_space.shape))

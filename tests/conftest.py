@@ -11,11 +11,13 @@ from tensegrity_bench.generator.spec import load_spec
 
 
 @functools.cache
-def morphology(bars: int) -> Morphology:
+def morphology(bars: int, physics: str = "v1") -> Morphology:
     """The default-family morphology with ``bars`` rods (generated once per test session)."""
-    return generate(load_spec(overrides={"bars": bars}))
+    return generate(load_spec(overrides={"bars": bars}, physics=physics))
 
 
-@pytest.fixture(params=[3, 4, 5, 8], ids=lambda n: f"prism{n}")
+@pytest.fixture(
+    params=[(3, "v1"), (4, "v1"), (5, "v1"), (8, "v1"), (3, "v0"), (8, "v0")], ids=lambda p: f"prism{p[0]}-{p[1]}"
+)
 def morph(request: pytest.FixtureRequest) -> Morphology:
-    return morphology(request.param)
+    return morphology(*request.param)

@@ -123,7 +123,8 @@ def test_replay_buffer_ring_sampling_and_round_trip(tmp_path: Path) -> None:
 
 
 def test_resume_after_a_kill_continues_the_same_run(tmp_path: Path) -> None:
-    cfg = SACConfig(algo="m-sac", steps=1500, eval_every=10**6, checkpoint_minutes=0.0, threads=1)
+    # v0's 500-step episodes: checkpoints at the ends of episodes 1 and 2 (steps 500, 1000).
+    cfg = SACConfig(algo="m-sac", version=0, steps=1500, eval_every=10**6, checkpoint_minutes=0.0, threads=1)
     straight, killed = tmp_path / "a", tmp_path / "b"
     rundir.write_config(straight, cfg)
     train(cfg, straight)

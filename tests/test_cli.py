@@ -80,7 +80,11 @@ def test_infeasible_geometry_is_a_spec_error(monkeypatch: pytest.MonkeyPatch, ca
 
 def test_spec_overrides_and_precedence() -> None:
     assert load_spec().bars == 3
-    assert load_spec(overrides={"bars": 8}).prestress == 400.0  # by_bars table
+    assert load_spec(overrides={"bars": 8}).prestress == 315.0  # by_bars table
+    assert load_spec(overrides={"bars": 8}, physics="v0").prestress == 400.0  # the variant's by_bars table
+    assert load_spec(physics="v0").servo_filter_tau == 0.1 and load_spec().servo_filter_tau == 1.0
+    with pytest.raises(SpecError, match="unknown physics variant 'v2'; known: v1, v0"):
+        load_spec(physics="v2")
     assert load_spec(overrides={"bars": "8", "prestress": "350"}).prestress == 350.0  # the call wins
     assert load_spec(overrides={"friction": "0.8,0.01,0.0001"}).friction == (0.8, 0.01, 0.0001)
     assert parse_overrides(["a=1", " b = 2 "]) == {"a": "1", "b": "2"}

@@ -80,7 +80,7 @@ def _tracking_potential(p: np.ndarray, p0: np.ndarray, target: np.ndarray) -> fl
     return LAMBDA_1 * d_a * math.exp(-(d_b**2) / (2 * SIGMA_TR**2)) - LAMBDA_2 * np.linalg.norm(p - target)
 
 
-@pytest.mark.parametrize("env_id", list(ENV_IDS))
+@pytest.mark.parametrize("env_id", [e for e in ENV_IDS if e.endswith("-v0")])
 def test_rewards_match_the_paper_formulas(env_id: str) -> None:
     env = gym.make(env_id, bars=3)
     _, info = env.reset(seed=3)
@@ -196,4 +196,83 @@ def test_a_diverged_simulation_terminates_and_is_named() -> None:
     env.unwrapped.robot.data.qvel[:] = 500.0  # fast but finite: a blow-up MuJoCo did not catch
     *_, info = env.step(env.action_space.sample())
     assert info.get("failure") in ("blow-up", "non-finite state")
+    env.close()
+
+
+# v1 constants, written literally from ../shared/FIDELITY.md (not imported from the code under test).
+V1_DT = 0.02  # s per control step
+V1_CTRL = 0.01  # servo-error cost weight
+V1_TRACK_D, V1_TRACK_SIGMA = 3.0, 0.15  # m
+V1_TURN_DEAD_ZONE, V1_TURN_DRIFT, V1_ALIVE, V1_STOP = 0.5, 50.0, 0.1, 0.1
+
+
+def _v1_tracking_potential(p: np.ndarray, p0: np.ndarray, target: np.ndarray) -> float:
+    u = (target - p0) / np.linalg.norm(target - p0)
+    rel = p - p0
+    d_a, d_b = float(u @ rel), float(abs(np.cross(u, rel)))
+    ditch = 150.0 * (1.0 - abs(V1_TRACK_D - d_a) / V1_TRACK_D) * math.exp(-(d_b**2) / (2 * V1_TRACK_SIGMA**2))
+    return (2.0 / 3.0) * (ditch - 50.0 * float(np.linalg.norm(p - target)))
+
+
+@pytest.mark.parametrize("env_id", ["tbench/Tracking-v1", "tbench/TurnCCW-v1", "tbench/TurnCW-v1"])
+def test_v1_rewards_recompute_from_info(env_id: str) -> None:
+    env = gym.make(env_id, bars=3)
+    _, info = env.reset(seed=3)
+    assert env.unwrapped.version == 1 and env.unwrapped.robot.has_torque_speed_limit
+    if env_id == "tbench/Tracking-v1":
+        assert np.linalg.norm(info["target_xy"] - info["start_xy"]) == pytest.approx(V1_TRACK_D)
+        assert abs(info["target_offset"]) <= math.radians(30.0)
+    env.action_space.seed(3)
+    com, yaw = info["com_xy"], info["yaw"]
+    for _ in range(150):
+        _, reward, terminated, _, info = env.step(env.action_space.sample())
+        p0, p = info["start_xy"], info["com_xy"]
+        cost = V1_CTRL * float(np.sum((info["cmd_length"] - info["active_length"]) ** 2))
+        if env_id == "tbench/Tracking-v1":
+            target = info["target_xy"]
+            task = _v1_tracking_potential(p, p0, target) - _v1_tracking_potential(com, p0, target)
+            alive = 0.0
+            assert terminated == (np.linalg.norm(p - target) < 0.05)
+        else:
+            d = 1.0 if env_id == "tbench/TurnCCW-v1" else -1.0
+
+            def potential(q: np.ndarray, start: np.ndarray = p0) -> float:
+                return -V1_TURN_DRIFT * max(float(np.linalg.norm(q - start)) - V1_TURN_DEAD_ZONE, 0.0) ** 2
+
+            task = d * (info["yaw"] - yaw) / V1_DT + potential(p) - potential(com)
+            alive = V1_ALIVE
+            still = np.all(np.abs(env.unwrapped.robot.data.qvel) <= V1_STOP)
+            assert terminated == still and (info.get("termination") == "stopped") == still
+        assert info["reward_ctrl"] == pytest.approx(cost, rel=1e-9, abs=1e-12)
+        assert info["reward_task"] == pytest.approx(task, rel=1e-9, abs=1e-9)
+        assert info["reward_alive"] == alive
+        assert reward == pytest.approx(info["reward_task"] + alive - info["reward_ctrl"], rel=1e-12, abs=1e-12)
+        com, yaw = p, info["yaw"]
+        if terminated:
+            break
+    env.close()
+
+
+def test_v1_turning_without_alive_has_no_bonus_and_no_stop() -> None:
+    env = gym.make("tbench/TurnCCW-v1", alive=False)
+    env.reset(seed=0)
+    for _ in range(60):  # standing still at the held commands: v1 with the bonus would stop
+        _, reward, terminated, _, info = env.step(np.zeros(6, dtype=np.float32))
+        assert not terminated and info["reward_alive"] == 0.0
+        assert reward == pytest.approx(info["reward_task"] - info["reward_ctrl"], rel=1e-12, abs=1e-12)
+    env.close()
+    with pytest.raises(ValueError, match="does not take keywords"):
+        gym.make("tbench/Tracking-v1", alive=False)
+
+
+def test_v1_heading_is_v0_heading_plus_pi() -> None:
+    env = gym.make("tbench/Tracking-v1")
+    env.reset(seed=0)
+    robot = env.unwrapped.robot
+    caps = robot.caps().copy()
+    lateral = caps[1::2].mean(axis=0) - caps[0::2].mean(axis=0)  # odd (right) minus even (left) ring
+    o = -lateral  # the authors' o = mean(even caps) - mean(odd caps)
+    assert robot.yaw(caps) == pytest.approx(math.atan2(-o[0], o[1]))
+    v0 = math.atan2(-lateral[0], lateral[1])
+    assert math.remainder(robot.yaw(caps) - v0 - math.pi, math.tau) == pytest.approx(0.0, abs=1e-12)
     env.close()

@@ -58,7 +58,7 @@ def test_flat_policy_through_the_quick_robustness_suite(tmp_path: Path, monkeypa
     out = tmp_path / "results" / "rob.json"
     assert run_cli(["eval", str(policy), "--suite", "robustness", "--quick", "--out", str(out)], monkeypatch) == 0
     results = json.loads(out.read_text())
-    assert results["suite"] == "robustness" and results["suite_version"] == 1 and results["quick"]
+    assert results["suite"] == "robustness" and results["suite_version"] == 2 and results["quick"]
     assert results["policy"]["sha256"] == Policy(policy).sha256
     assert {c["perturbation"] for c in results["cells"]} == set(PERTURBATIONS)
     assert len(results["cells"]) == len(get_suite("robustness").cells)

@@ -136,7 +136,7 @@ def test_full_hw_eval_loop_against_the_twin(tmp_path: Path, obs_mode: str) -> No
     assert timing["steps"] == 100 and not cell["flagged"]
     assert timing["jitter_ms_p50"] < 5.0 and timing["missed_deadlines"] <= 5
     m = {k: v["mean"] for k, v in cell["metrics"].items()}
-    assert 1.0 < m["final_distance"] < 3.0 and m["speed_m_s"] < 1.0  # the robot stayed on the ground, near start
+    assert 2.0 < m["final_distance"] < 4.0 and m["speed_m_s"] < 1.0  # on the ground, near its start 3 m from the target
     lines = [json.loads(x) for x in log.read_text().splitlines()]
     assert len(lines) == 100 and lines[0]["can_tx"][0]["data"] == "fffffffffffffffc"
     assert all(len(x["mocap"]) == 6 for x in lines) and all(x["fault"] is None for x in lines)

@@ -113,7 +113,10 @@ def test_graph_matches_mjcf(morph: Morphology) -> None:
         tendon = act.trnid[0]
         adr = model.tendon_adr[tendon]
         sites = {model.site(int(model.wrap_objid[adr + w])).name for w in range(model.tendon_num[tendon])}
-        assert sites == {f"cap_{e['src']}", f"cap_{e['dst']}"}
+        if morph.spec.sites_on_axis:
+            assert sites == {f"cap_{e['src']}", f"cap_{e['dst']}"}
+        else:  # v1: each end on its own site of that cap, cap_{k}_to_{j}
+            assert sites == {f"cap_{e['src']}_to_{e['dst']}", f"cap_{e['dst']}_to_{e['src']}"}
     assert graph["actuators"] == [model.actuator(a).name for a in range(model.nu)]
     assert [edges[i]["actuator"] for i in graph["active_edges"]] == graph["actuators"]
 
@@ -127,11 +130,13 @@ def test_generation_is_deterministic() -> None:
     assert again.graph == morphology(3).graph
 
 
+@pytest.mark.parametrize("physics", ["v1", "v0"])
 @pytest.mark.parametrize("bars", [3, 4, 5])
-def test_committed_morphologies_match_the_generator(bars: int) -> None:
-    files = morphology_files(morphology(bars), preview=False)
+def test_committed_morphologies_match_the_generator(bars: int, physics: str) -> None:
+    folder = ROOT / "morphologies" / ("" if physics == "v1" else physics)
+    files = morphology_files(morphology(bars, physics), preview=False)
     for name, data in files.items():
-        committed = ROOT / "morphologies" / name
+        committed = folder / name
         assert committed.read_bytes() == data, f"{committed} is stale: run `make morphologies`"
-    assert (ROOT / "morphologies" / f"prism{bars}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    json.loads((ROOT / "morphologies" / f"prism{bars}.graph.json").read_text())
+    assert (folder / f"prism{bars}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    json.loads((folder / f"prism{bars}.graph.json").read_text())

@@ -117,7 +117,7 @@ import numpy as np
 from tensegrity_bench.envs import make
 
 for probe, task in (("turn-ccw-deg", "turn-ccw"), ("turn-cw-deg", "turn-cw")):
-    a, b = make(probe, bars=3).unwrapped, make(task, bars=3).unwrapped
+    a, b = make(probe, bars=3).unwrapped, make(task, 0, bars=3).unwrapped  # the probe is a v0 task
     a.reset(seed=1)
     b.reset(seed=1)
     for action in np.random.default_rng(0).uniform(-1, 1, (30, 6)).astype(np.float32):

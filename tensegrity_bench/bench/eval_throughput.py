@@ -27,7 +27,6 @@ import torch
 from tensegrity_bench.envs.robot import Robot
 from tensegrity_bench.evaluation.evaluate import evaluate
 from tensegrity_bench.evaluation.suites import get_suite
-from tensegrity_bench.morphology import load_morphology
 from tensegrity_bench.policy import Policy, PolicyMeta, save_policy
 
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -54,6 +53,8 @@ class _Episode:
     """One robot episode's physics: enough to replay it with bare MuJoCo calls."""
 
     bars: int
+    xml: str  # the model it ran on (v0 and v1 models differ)
+    substeps: int  # physics steps per control step
     state: np.ndarray  # mjSTATE_INTEGRATION before the first control step (settling included)
     ctrl: list[np.ndarray] = field(default_factory=list)
     stiffness: list[np.ndarray] = field(default_factory=list)
@@ -77,7 +78,7 @@ def _recording() -> Iterator[list[_Episode]]:
         if episode is None:
             state = np.empty(mujoco.mj_stateSize(self.model, _STATE))
             mujoco.mj_getState(self.model, self.data, state, _STATE)
-            episode = current[id(self)] = _Episode(self.bars, state)
+            episode = current[id(self)] = _Episode(self.bars, self.morph.xml, self.substeps, state)
             episodes.append(episode)
         episode.ctrl.append(np.array(lengths, dtype=float))
         episode.stiffness.append(self.model.tendon_stiffness.copy())
@@ -93,9 +94,13 @@ def _recording() -> Iterator[list[_Episode]]:
 
 
 def _replay(episodes: list[_Episode]) -> tuple[float, bool]:
-    """Seconds to replay ``episodes`` with bare MuJoCo calls, and whether each ends where the eval did."""
-    models = {bars: mujoco.MjModel.from_xml_string(load_morphology(bars).xml) for bars in {e.bars for e in episodes}}
-    datas = {bars: mujoco.MjData(model) for bars, model in models.items()}
+    """Seconds to replay ``episodes`` with bare MuJoCo calls, and whether each ends where the eval did.
+
+    A model with the motors' torque-speed limit (v1) gets its per-substep force-limit update too:
+    it is part of the physics, not of the env.
+    """
+    models = {xml: mujoco.MjModel.from_xml_string(xml) for xml in {e.xml for e in episodes}}
+    datas = {xml: mujoco.MjData(model) for xml, model in models.items()}
     plans = []  # everything but the stepping is prepared before the clock starts
     for e in episodes:
         stiffness, gravity = np.array(e.stiffness), np.array(e.gravity)
@@ -104,8 +109,12 @@ def _replay(episodes: list[_Episode]) -> tuple[float, bool]:
     same = True
     elapsed = 0.0
     for e, ctrl, stiffness, gravity, varying in plans:
-        model, data = models[e.bars], datas[e.bars]
-        substeps = load_morphology(e.bars).spec.substeps
+        model, data = models[e.xml], datas[e.xml]
+        substeps = e.substeps
+        limited = model.nuser_actuator >= 2 and bool(np.any(model.actuator_user[:, 0] > 0))
+        fmax = -model.actuator_forcerange[:, 0].copy()
+        if limited:
+            slope, floor = -fmax / model.actuator_user[:, 0], -model.actuator_user[:, 1]
         model.tendon_stiffness[:], model.opt.gravity[:] = stiffness[0], gravity[0]
         start = time.perf_counter()
         mujoco.mj_setState(model, data, e.state, _STATE)
@@ -114,11 +123,18 @@ def _replay(episodes: list[_Episode]) -> tuple[float, bool]:
             if varying:
                 model.tendon_stiffness[:], model.opt.gravity[:] = stiffness[k], gravity[k]
             data.ctrl[:] = ctrl[k]
+            if limited:
+                for _ in range(substeps):
+                    np.clip(data.actuator_velocity * slope - fmax, -fmax, floor, out=model.actuator_forcerange[:, 0])
+                    mujoco.mj_step2(model, data)
+                    mujoco.mj_step1(model, data)
+                continue
             mujoco.mj_step2(model, data)
             if substeps > 1:
                 mujoco.mj_step(model, data, substeps - 1)
             mujoco.mj_step1(model, data)
         elapsed += time.perf_counter() - start
+        model.actuator_forcerange[:, 0] = -fmax
         same = same and np.array_equal(data.qpos, e.final_qpos)
     return elapsed, same
 

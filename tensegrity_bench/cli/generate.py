@@ -40,6 +40,9 @@ def generate(
         "morphologies"
     ),
     family: Annotated[str, typer.Option(help="Morphology family spec under generators/.")] = "prism",
+    physics: Annotated[
+        str, typer.Option(help="Physics variant of the family spec: v1 (the authors' code, default) or v0.")
+    ] = "v1",
     set_: Annotated[
         list[str] | None,
         typer.Option("--set", help="Override a spec value, KEY=VALUE (e.g. --set prestress=350); repeatable."),
@@ -48,12 +51,13 @@ def generate(
 ) -> None:
     """Form-find N-bar prism tensegrities and write prismN.xml, prismN.graph.json and prismN.png.
 
-    The same spec always gives the same bytes. Spec defaults live in generators/prism.toml.
+    The same spec always gives the same bytes. Spec defaults live in generators/prism.toml; its
+    [prism.v0] table holds the v0 physics (--physics v0).
     """
     counts = _parse_bars(bars)
     try:
         overrides = parse_overrides(set_ or [])
-        specs = [load_spec(family, {**overrides, "bars": n}) for n in counts]
+        specs = [load_spec(family, {**overrides, "bars": n}, physics=physics) for n in counts]
     except SpecError as err:
         raise UserError(str(err)) from None
     check_writable_dir(out, "--out")

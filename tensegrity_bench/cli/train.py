@@ -36,8 +36,11 @@ def train(
         str, typer.Option(help="A registered task: tracking, turn-ccw, turn-cw or a plugin's (`tbench info`).")
     ] = "tracking",
     version: Annotated[
-        int, typer.Option(help="Task version: 1 (the authors' released code, default) or 0 (the paper's printed rewards).")
-    ] = 1,
+        int | None,
+        typer.Option(
+            help="Task version: 1 (the authors' released code) or 0 (the paper's printed rewards); default the latest."
+        ),
+    ] = None,
     task_option: Annotated[
         list[str] | None,
         typer.Option(
@@ -100,9 +103,10 @@ def train(
         if steps < 1:
             raise UserError(f"--steps must be >= 1, got {steps}")
         task_kwargs = parse_task_options(task_option or [])
-        try:  # the task must take these keywords before a run directory is made
-            from tensegrity_bench.envs.tasks import make_task
+        from tensegrity_bench.envs.tasks import make_task, task_versions
 
+        version = task_versions(task)[-1] if version is None else version
+        try:  # the task must take these keywords before a run directory is made
             make_task(task, version, **task_kwargs)
         except ValueError as err:
             raise UserError(f"--task {task} --version {version}: {err}") from None

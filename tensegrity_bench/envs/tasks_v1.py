@@ -101,7 +101,6 @@ class TrackingV1(Tracking):
         return "success" if dist < self.success_radius else None
 
 
-
 class TurningV1(Turning):
     """Turn in place at a yaw rate in the asked direction, free to drift within 0.5 m (see module docstring)."""
 
@@ -155,4 +154,3 @@ class TurnCWV1(TurningV1):
 
     name = "turn-cw"
     direction = -1.0
-

@@ -41,8 +41,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from tensegrity_bench.envs.robot import Robot
 from tensegrity_bench.envs import tasks_v1 as _tasks_v1  # noqa: F401  (registers the v1 tasks)
+from tensegrity_bench.envs.robot import Robot
 from tensegrity_bench.envs.tasks import TASK_DIM, Task, make_task, task_versions
 from tensegrity_bench.generator.graph import EDGE_TYPES, edge_arrays
 from tensegrity_bench.morphology import load_morphology
@@ -172,7 +172,7 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
             raise ValueError("graph edges must come in (a -> b, b -> a) pairs")
         self._edge_buf = np.concatenate([np.zeros((len(self.edge_type), 1), np.float32), self._edge_onehot], axis=1)
         # The fast path's edge distances without touching the caps: a cable's is its MuJoCo tendon
-        # length (same two sites), a rod's is constant. Perturbations that move the observed caps
+        # length where the tendon runs cap to cap (v0), a rod's is constant. Perturbations that move the observed caps
         # take observation_from_caps instead.
         members = self.morphology.graph["edges"][0::2]
         model = self.robot.model
@@ -185,6 +185,8 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
                 self._member_distance[k] = np.linalg.norm(model.site_pos[a.id] - model.site_pos[b.id])
         self._cable_members = np.array([k for k, e in enumerate(members) if "tendon" in e])
         self._cable_tendons = np.array([model.tendon(members[k]["tendon"]).id for k in self._cable_members])
+        self._cables_on_caps = self.morphology.spec.sites_on_axis  # tendon length = cap-to-cap distance
+        self._cable_ends = np.array([(members[k]["src"], members[k]["dst"]) for k in self._cable_members])
         self._observed_caps_move = any(
             type(p).observe_caps is not Perturbation.observe_caps for p in self.perturbations
         )
@@ -211,7 +213,11 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         nodes[:, 3:6], nodes[:, 6:] = self.robot.cap_velocities(), task
         # Edges come in (a -> b, b -> a) pairs: one distance per member, written to both.
         distance = self._member_distance
-        distance[self._cable_members] = self.robot.data.ten_length[self._cable_tendons]
+        if self._cables_on_caps:
+            distance[self._cable_members] = self.robot.data.ten_length[self._cable_tendons]
+        else:  # cables end on off-axis sites (v1): the contract's distance is still cap to cap
+            ends = caps[self._cable_ends]
+            distance[self._cable_members] = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
         edges = self._edge_buf.copy()
         edges[0::2, 0] = edges[1::2, 0] = distance
         return {"nodes": nodes, "edges": edges}

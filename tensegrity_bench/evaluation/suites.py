@@ -18,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
-from tensegrity_bench.envs.tensegrity_env import EPISODE_STEPS, LATEST_VERSION
+from tensegrity_bench.envs.tensegrity_env import EPISODE_STEPS
 from tensegrity_bench.perturbations import PERTURBATIONS
 
 TASKS = ("tracking", "turn-ccw", "turn-cw")
@@ -41,7 +41,7 @@ class Cell:
     steps: int = EPISODE_STEPS
     offset_deg: float | None = None  # tracking waypoint offset; None draws it per episode
     trajectory: str | None = None  # trajectory suite: the waypoint sequence name
-    version: int = LATEST_VERSION  # the task version (env id tbench/<Task>-v<version>)
+    version: int | None = None  # the task version (env tbench/<Task>-v<version>); None: the task's latest
 
     @property
     def key(self) -> str:
@@ -75,14 +75,6 @@ class Suite:
         """Primitive tasks whose policies this suite needs."""
         composed = any(c.trajectory for c in self.cells)
         return {c.task for c in self.cells} | (set(TASKS) if composed else set())
-
-    @property
-    def task_version(self) -> int:
-        """The one task version of every cell (no suite mixes versions)."""
-        versions = {c.version for c in self.cells}
-        if len(versions) != 1:
-            raise ValueError(f"suite {self.name!r} mixes task versions {sorted(versions)}")
-        return versions.pop()
 
 
 SUITES: dict[str, Callable[[], Suite]] = {}

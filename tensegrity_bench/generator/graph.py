@@ -11,8 +11,14 @@ from typing import Any
 
 import numpy as np
 
-from tensegrity_bench.generator.formfind import ACTIVE, ROD, FormFound
-from tensegrity_bench.generator.formfind import member_lengths, nominal_setpoints, passive_rest_lengths
+from tensegrity_bench.generator.formfind import (
+    ACTIVE,
+    ROD,
+    FormFound,
+    member_lengths,
+    nominal_setpoints,
+    passive_rest_lengths,
+)
 from tensegrity_bench.generator.spec import PrismSpec
 
 GRAPH_FORMAT = 1  # bump when the JSON layout changes

@@ -148,7 +148,8 @@ def _validate(spec: PrismSpec) -> None:
     if spec.cable_site_offset > spec.cap_radius:
         raise SpecError(f"cable_site_offset must be <= cap_radius = {spec.cap_radius}, got {spec.cable_site_offset}")
     if spec.cable_site_inset >= spec.rod_length / 2:
-        raise SpecError(f"cable_site_inset must be < rod_length / 2 = {spec.rod_length / 2}, got {spec.cable_site_inset}")
+        half = spec.rod_length / 2
+        raise SpecError(f"cable_site_inset must be < rod_length / 2 = {half}, got {spec.cable_site_inset}")
     if spec.motor_force_floor >= spec.servo_force_max:
         raise SpecError(
             f"motor_force_floor must be < servo_force_max = {spec.servo_force_max}, got {spec.motor_force_floor}"

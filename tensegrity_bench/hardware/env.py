@@ -21,8 +21,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from tensegrity_bench.envs.tasks import control_cost, make_task
-from tensegrity_bench.envs.tensegrity_env import observation_from_caps, observation_space
+from tensegrity_bench.envs.tasks import make_task, task_versions
+from tensegrity_bench.envs.tensegrity_env import ENV_VERSIONS, LATEST_VERSION, observation_from_caps, observation_space
 from tensegrity_bench.generator.graph import EDGE_TYPES, edge_arrays
 from tensegrity_bench.generator.pose import yaw_of
 from tensegrity_bench.hardware.bus import MotorBus
@@ -49,11 +49,15 @@ class HardwareEnv(gym.Env):
         task: str = "tracking",
         obs_mode: str = "flat",
         log: TextIO | None = None,
+        version: int | None = None,
     ) -> None:
         self.config = config
-        morph = load_morphology(config.bars)
+        self.version = task_versions(task)[-1] if version is None else version
+        env_version = ENV_VERSIONS[min(self.version, LATEST_VERSION)]
+        self.heading_sign = env_version.heading_sign
+        morph = load_morphology(config.bars, physics=env_version.physics)
         self.graph = morph.graph
-        self.task = make_task(task)
+        self.task = make_task(task, self.version)
         self.obs_mode = obs_mode
         self.motors, self.mocap, self.log = motors, mocap, log
         self.n_caps, self.n_act = 2 * config.bars, len(morph.graph["actuators"])
@@ -62,6 +66,7 @@ class HardwareEnv(gym.Env):
         self.nominal = np.array([e["rest_length"] for e in (morph.graph["edges"][i] for i in self.active_edges)])
         self.length_min, self.length_max = morph.spec.active_length_min, morph.spec.active_length_max
         self.dt = 1.0 / CONTROL_HZ
+        self.task.dt = self.dt
         self.filter = CommandFilter(config.length_min, config.length_max, config.slew_m_per_s, self.dt)
         self.watchdog = Watchdog(config.stale_s)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.n_act,), dtype=np.float32)
@@ -84,6 +89,10 @@ class HardwareEnv(gym.Env):
             return None
         return caps, {int(k): [round(float(x), 5) for x in v] for k, v in markers.items()}
 
+    def _heading(self, caps: np.ndarray) -> float:
+        """The task version's heading (v1: the authors', v0's + pi)."""
+        return yaw_of(caps) if self.heading_sign > 0 else math.remainder(yaw_of(caps) + math.pi, math.tau)
+
     def _observe(self, caps: np.ndarray) -> Any:
         task = self.task.task_vector(caps.mean(axis=0)[:2])
         return observation_from_caps(self.obs_mode, caps, self.vel, task, self.edge_index, self._onehot)
@@ -105,7 +114,7 @@ class HardwareEnv(gym.Env):
             )
         caps, _ = got
         self.prev_caps, self.vel = caps, np.zeros_like(caps)
-        self.yaw = yaw_of(caps)
+        self.yaw = self._heading(caps)
         self.com = caps.mean(axis=0)[:2]
         self.task.reset(self.np_random, self.com, self.yaw, options or {})
         self.next_tick = time.monotonic() + self.dt
@@ -148,11 +157,13 @@ class HardwareEnv(gym.Env):
             step_dt = max(tick - getattr(self, "_last_tick", tick - self.dt), 1e-3)
             self.vel = VELOCITY_SMOOTHING * self.vel + (1 - VELOCITY_SMOOTHING) * (caps - self.prev_caps) / step_dt
             self.prev_caps = caps
-            com, yaw_raw = caps.mean(axis=0)[:2], yaw_of(caps)
+            com, yaw_raw = caps.mean(axis=0)[:2], self._heading(caps)
             yaw = self.yaw + math.remainder(yaw_raw - self.yaw, math.tau)
             r_task = self.task.reward_task(self.com, com, self.yaw, yaw)
-            r_ctrl = control_cost(commanded, self.nominal)
-            reward = r_task - r_ctrl
+            # No length feedback from the motors: v1's servo error is taken against the sent lengths.
+            sent = commanded if sent_lengths is None else sent_lengths
+            r_ctrl = self.task.control_cost(commanded, sent, self.nominal)
+            reward = r_task + self.task.reward_alive() - r_ctrl
             self.com, self.yaw = com, yaw
             obs = self._observe(caps)
         else:

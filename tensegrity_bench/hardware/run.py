@@ -21,14 +21,13 @@ import numpy as np
 
 from tensegrity_bench import __version__
 from tensegrity_bench.evaluation import metrics
+from tensegrity_bench.evaluation.suites import get_suite
 from tensegrity_bench.hardware.bus import MotorBus, open_bus
 from tensegrity_bench.hardware.config import RobotConfig, load_config
 from tensegrity_bench.hardware.env import HardwareEnv, open_log
 from tensegrity_bench.hardware.mocap import CsvMocap, MocapSource, UdpMocap
 from tensegrity_bench.morphology import load_morphology
 from tensegrity_bench.policy import Policy
-
-HARDWARE_SUITE_VERSION = 1
 
 
 def _first_line(err: Exception) -> str:
@@ -167,7 +166,8 @@ def _results(
     values["speed_m_s"] = float(np.linalg.norm(path[-1] - path[0]) / seconds)
     late = np.asarray(env.timing) * 1000 if env.timing else np.zeros(1)
     return {
-        "format": 1, "suite": "hardware", "suite_version": HARDWARE_SUITE_VERSION, "hardware": True, "twin": twin,
+        "format": 1, "suite": "hardware", "suite_version": get_suite("hardware").version,
+        "hardware": True, "twin": twin,
         "quick": False, "seed": 0, "tbench_version": __version__,
         "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         "policy": {"path": str(policy.path), "sha256": policy.sha256, "metadata": policy.meta.__dict__},
