@@ -35,7 +35,7 @@ from scipy import stats
 from tensegrity_bench import __version__
 from tensegrity_bench.atomic import atomic_path
 from tensegrity_bench.evaluation.results import ResultsError, read_results
-from tensegrity_bench.evaluation.suites import Suite, get_suite
+from tensegrity_bench.evaluation.suites import Suite, get_suite, suite_of
 
 COLUMNS = (
     "submission",
@@ -74,7 +74,12 @@ class LeaderboardError(ValueError):
 
 
 def board_path(root: Path, suite: str) -> Path:
-    """``leaderboards/<suite>.csv`` with dashes as underscores (cross-morphology -> cross_morphology.csv)."""
+    """``leaderboards/<suite>.csv`` with dashes as underscores (cross-morphology -> cross_morphology.csv).
+
+    The v0 suites' boards (``nominal-v0``) live in ``leaderboards/v0/`` under the suite's own name.
+    """
+    if suite.endswith("-v0"):
+        return root / "v0" / f"{suite.removesuffix('-v0').replace('-', '_')}.csv"
     return root / f"{suite.replace('-', '_')}.csv"
 
 
@@ -98,15 +103,15 @@ def rows_for(
     results: dict[str, Any], suite: Suite, name: str, train_steps: int | None, seed: int | None, source: str
 ) -> list[dict[str, str]]:
     """Validate ``results`` against ``suite`` and turn it into leaderboard rows."""
-    if results["suite"] != suite.name:
-        raise LeaderboardError(f"{source} is for suite {results['suite']!r}, not {suite.name!r}")
+    if suite_of(results) != suite.name:
+        raise LeaderboardError(f"{source} is for suite {suite_of(results)!r}, not {suite.name!r}")
     if results["suite_version"] != suite.version:
         raise LeaderboardError(
             f"{source} is suite version {results['suite_version']}, the board is version {suite.version}"
         )
     by_key = {c.get("key"): c for c in results["cells"]}
     expected = {c.key: c for c in suite.cells}
-    if suite.name == "hardware":  # one trial per file: any cell of the suite, and nothing else
+    if suite.name.removesuffix("-v0") == "hardware":  # one trial per file: any cell of the suite, and nothing else
         if not results.get("hardware") or not by_key or not set(by_key) <= set(expected):
             raise LeaderboardError(f"{source} is not a `tbench hw eval` result of a hardware cell")
         if results.get("twin"):
@@ -182,7 +187,7 @@ def submit(results_path: Path, root: Path, name: str, train_steps: int | None = 
     """Validate and append a results file to its suite's leaderboard (atomic, under a lock)."""
     results = load_results(results_path)
     try:
-        suite = get_suite(results["suite"])
+        suite = get_suite(suite_of(results))
     except ValueError as err:
         raise LeaderboardError(str(err)) from None
     new_rows = rows_for(results, suite, name, train_steps, seed, str(results_path))

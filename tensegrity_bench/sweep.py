@@ -1,6 +1,6 @@
 """Sweeps: a grid of trainings (algos x tasks x bars x seeds), then the eval suites on each result.
 
-A sweep file (TOML, see ``baselines/sweep_reference.toml``)::
+A sweep file (TOML, see ``baselines/v0/sweep_reference.toml``)::
 
     [sweep]
     steps = 100000                       # env steps per training
@@ -9,6 +9,7 @@ A sweep file (TOML, see ``baselines/sweep_reference.toml``)::
     bars = [3]
     seeds = [0, 1, 2]
     suites = ["nominal", "robustness"]   # run once per (algo, bars, seed) with its three task policies
+    version = 1                          # task version trained on (0: the v0 tasks, with the -v0 suites)
     quick = false                        # evaluate with the suites' --quick versions
     runs = "runs"                        # run directories go here (relative to the sweep file's folder)
     results = "results"                  # results JSON go here
@@ -44,6 +45,7 @@ class TrainJob:
     seed: int
     steps: int
     run: Path
+    version: int = 1  # task version trained on
 
     @property
     def name(self) -> str:
@@ -92,17 +94,24 @@ def load_sweep(path: Path) -> Sweep:
     algos, tasks = listed("algos", ALGOS), listed("tasks", TASKS)
     bars, seeds = listed("bars", tuple(range(3, 13)), int), listed("seeds", None, int)
     suites = table.get("suites", [])
-    unknown = [s for s in suites if s not in SUITES or s == "hardware"]
+    offline = [s for s in SUITES if not s.startswith("hardware")]
+    unknown = [s for s in suites if s not in offline]
     if unknown:
-        raise SweepError(f"sweep.suites has {unknown[0]!r}; allowed: {', '.join(s for s in SUITES if s != 'hardware')}")
+        raise SweepError(f"sweep.suites has {unknown[0]!r}; allowed: {', '.join(offline)}")
     steps = table.get("steps")
     if not isinstance(steps, int) or steps < 1:
         raise SweepError(f"sweep.steps must be a whole number >= 1, got {steps!r}")
+    version = table.get("version", 1)
+    if version not in (0, 1):
+        raise SweepError(f"sweep.version must be 1 (the default) or 0, got {version!r}")
+    for suite in suites:  # no suite of another task version: its cells would not fit the policies
+        if not {c.version for c in SUITES[suite]().cells} <= {version, None}:
+            raise SweepError(f"sweep.suites has {suite!r}, a suite of other task versions than sweep.version {version}")
     base = path.parent
     runs, results = base / table.get("runs", "runs"), base / table.get("results", "results")
     quick = bool(table.get("quick", False))
     train = tuple(
-        TrainJob(a, t, b, s, steps, runs / f"{a}-{t}-{b}bar-s{s}")
+        TrainJob(a, t, b, s, steps, runs / f"{a}-{t}-{b}bar-s{s}", version)
         for a in algos
         for t in tasks
         for b in bars
@@ -114,15 +123,16 @@ def load_sweep(path: Path) -> Sweep:
         for b in bars:
             for s in seeds:
                 for suite in suites:
-                    if suite == "cross-morphology" and not a.startswith("g-sac"):
+                    kind = suite.removesuffix("-v0")  # the results folder says the version
+                    if kind == "cross-morphology" and not a.startswith("g-sac"):
                         continue  # only graph policies act on other bar counts
-                    needed = ("tracking",) if suite == "cross-morphology" else TASKS
+                    needed = ("tracking",) if kind == "cross-morphology" else TASKS
                     if not all((a, t, b, s) in by_key for t in needed):
                         raise SweepError(f"suite {suite!r} needs {', '.join(needed)} trained for {a}")
                     policies = tuple((t, by_key[(a, t, b, s)]) for t in needed)
                     tag = "-quick" if quick else ""
                     evals.append(
-                        EvalJob(a, b, s, suite, quick, policies, results / f"{suite}-{a}-{b}bar-s{s}{tag}.json")
+                        EvalJob(a, b, s, suite, quick, policies, results / f"{kind}-{a}-{b}bar-s{s}{tag}.json")
                     )
     return Sweep(train, tuple(evals))
 
@@ -137,7 +147,14 @@ def run_train(job: TrainJob, threads: int = 2) -> str:
     if (job.run / "policy.pt").is_file():
         return f"done    {job.name}"
     resume = (job.run / "checkpoint" / "state.pt").is_file()
-    common = {"task": job.task, "bars": job.bars, "steps": job.steps, "seed": job.seed, "threads": threads}
+    common = {
+        "task": job.task,
+        "version": job.version,
+        "bars": job.bars,
+        "steps": job.steps,
+        "seed": job.seed,
+        "threads": threads,
+    }
     if job.algo.startswith("g-sac"):
         config: Any = SACConfig(algo="g-sac", layers=int(job.algo[-1]), **common)
     elif job.algo == "m-sac":
@@ -166,7 +183,7 @@ def run_eval(job: EvalJob) -> str:
     suite = get_suite(job.suite)
     suite = quick(suite) if job.quick else suite
     loaded = {task: Policy(path) for task, path in job.policies}
-    if job.suite == "cross-morphology":
+    if job.suite.removesuffix("-v0") == "cross-morphology":
         loaded = {"tracking": loaded["tracking"]}
     results = evaluate(suite, loaded, seed=job.seed, quick=job.quick)
     job.out.parent.mkdir(parents=True, exist_ok=True)

@@ -276,3 +276,39 @@ def test_v1_heading_is_v0_heading_plus_pi() -> None:
     v0 = math.atan2(-lateral[0], lateral[1])
     assert math.remainder(robot.yaw(caps) - v0 - math.pi, math.tau) == pytest.approx(0.0, abs=1e-12)
     env.close()
+
+
+# Final CoM, yaw and return of fixed action sequences, recorded with the code before v1 landed
+# (commit aa48be3): v1 must leave the v0 ids' physics, rewards and resets bit for bit as they were.
+# A fixed command sequence needs no policy forward pass, so this holds on any CPU (to 1e-9).
+V0_REFERENCE = [
+    ("tbench/Tracking-v0", 3, {}, (-0.24052054918116986, 1.0516850885895423, -1.0680688595060674, -106.14000835344768)),
+    ("tbench/TurnCCW-v0", 5, {}, (0.6714291205260694, -0.8444374436565962, 2.520448544006984, -59.308280945865334)),
+    (
+        "tbench/TurnCW-v0",
+        7,
+        {"obs_mode": "graph"},
+        (0.35663262691133835, -0.23684705551508067, 2.7911213428556856, -11.075598009930246),
+    ),
+    (
+        "tbench/Tracking-v0",
+        11,
+        {"perturbations": [("slope", 10.0), ("dynamic_stiffness", (0.4, 1.0))]},
+        (0.5268500834149984, -0.1054153469338911, -3.079029464321397, -55.31818297092214),
+    ),
+]
+
+
+@pytest.mark.parametrize(("env_id", "seed", "kwargs", "expected"), V0_REFERENCE)
+def test_v0_ids_reproduce_the_episodes_recorded_before_v1(
+    env_id: str, seed: int, kwargs: dict, expected: tuple
+) -> None:
+    env = gym.make(env_id, bars=3, **kwargs)
+    _, info = env.reset(seed=seed)
+    ret = 0.0
+    for k in range(200):
+        _, reward, _, _, info = env.step(np.sin(0.05 * k + np.arange(6)).astype(np.float32))
+        ret += reward
+    got = (*info["com_xy"], info["yaw"], ret)
+    assert got == pytest.approx(expected, rel=1e-9, abs=1e-9)
+    env.close()

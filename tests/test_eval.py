@@ -112,7 +112,7 @@ def test_results_do_not_depend_on_the_callers_torch_threads() -> None:
     """A multi-threaded policy call sums in another order: evaluation pins one thread, then restores."""
     from tensegrity_bench.evaluation.evaluate import evaluate
 
-    policy = Policy(ROOT / "baselines" / "runs" / "g-sac-2-tracking-3bar-s0" / "policy.pt")
+    policy = Policy(ROOT / "baselines" / "v0" / "runs" / "g-sac-2-tracking-3bar-s0" / "policy.pt")
     suite = quick(get_suite("cross-morphology"))
     before = torch.get_num_threads()
     per_thread_count = []

@@ -15,7 +15,7 @@ from .test_cli import run_cli
 from .test_eval import EdgePolicy, write
 
 ROOT = Path(__file__).resolve().parents[1]
-NOMINAL = ROOT / "baselines" / "policies" / "nominal-commands.pt"
+NOMINAL = ROOT / "baselines" / "v0" / "policies" / "nominal-commands.pt"
 
 
 def _png(path: Path) -> bool:

@@ -14,7 +14,7 @@ from pathlib import Path
 from tensegrity_bench.policy import Policy
 
 ROOT = Path(__file__).resolve().parents[1]
-NOMINAL = ROOT / "baselines" / "policies" / "nominal-commands.pt"
+NOMINAL = ROOT / "baselines" / "v0" / "policies" / "nominal-commands.pt"
 
 PLUGIN = '''
 from tensegrity_bench.envs import register_task
@@ -133,6 +133,6 @@ print("ok")
 
 
 def test_the_turn_probe_scales_only_the_yaw_term(tmp_path: Path) -> None:
-    run = _python(PROBE_CHECK, [], tmp_path, TBENCH_PLUGINS=str(ROOT / "baselines" / "turn_probe.py"))
+    run = _python(PROBE_CHECK, [], tmp_path, TBENCH_PLUGINS=str(ROOT / "baselines" / "v0" / "turn_probe.py"))
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "ok"

@@ -1,4 +1,4 @@
-"""The committed reference results: complete, on their boards, and made by the committed policy files."""
+"""The committed v0 reference results: complete, on their boards, and made by the committed policy files."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = sorted((ROOT / "results").glob("*.json"))
+RESULTS = sorted((ROOT / "results" / "v0").glob("*.json"))
 
 
 def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[str]:
@@ -29,14 +29,14 @@ def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[st
     ],
 )
 def test_every_reference_result_exists_and_is_on_its_board(args: list[str]) -> None:
-    done = _script("baselines/reference_results.sh", *args)
+    done = _script("baselines/v0/reference_results.sh", *args)
     assert done.returncode == 0, done.stdout + done.stderr
     lines = done.stdout.splitlines()
     assert lines and all(line.startswith(("have:", "on board:")) for line in lines), done.stdout
 
 
 def test_every_probe_result_exists() -> None:
-    done = _script("baselines/probe_results.sh")
+    done = _script("baselines/v0/probe_results.sh")
     assert done.returncode == 0, done.stdout + done.stderr
     lines = done.stdout.splitlines()
     assert sum(line.startswith("have:") for line in lines) >= 18, done.stdout
@@ -44,11 +44,11 @@ def test_every_probe_result_exists() -> None:
 
 
 def test_every_committed_figure_has_its_command() -> None:
-    """baselines/figures.sh draws every PNG in results/figures/ from inputs that are all committed."""
-    done = _script("baselines/figures.sh", tbench="true")  # checks the inputs, draws nothing
+    """baselines/v0/figures.sh draws every PNG in results/v0/figures/ from inputs that are all committed."""
+    done = _script("baselines/v0/figures.sh", tbench="true")  # checks the inputs, draws nothing
     assert done.returncode == 0, done.stdout + done.stderr
     drawn = {Path(line.split()[1]).name for line in done.stdout.splitlines() if line.startswith("plot:")}
-    committed = {p.name for p in (ROOT / "results" / "figures").glob("*.png")}
+    committed = {p.name for p in (ROOT / "results" / "v0" / "figures").glob("*.png")}
     assert committed <= drawn, f"no command in baselines/figures.sh for {sorted(committed - drawn)}"
     assert drawn <= committed, f"figures not committed: {sorted(drawn - committed)}"
 

@@ -81,5 +81,17 @@ def test_bad_sweep_files(tmp_path: Path, old: str, new: str, needle: str, monkey
 
 
 def test_reference_sweep_file_is_valid() -> None:
-    sweep = load_sweep(Path(__file__).resolve().parents[1] / "baselines" / "sweep_reference.toml")
+    sweep = load_sweep(Path(__file__).resolve().parents[1] / "baselines" / "v0" / "sweep_reference.toml")
     assert len(sweep.train) == 4 * 3 * 3 and len(sweep.evals) == 4 * 3 * 3 + 3  # cross-morphology for g-sac only
+    assert {job.version for job in sweep.train} == {0}
+    assert sweep.evals[0].out.name == "nominal-m-sac-3bar-s0.json"  # the file names of results/v0/
+
+
+def test_a_sweep_refuses_suites_of_another_task_version(tmp_path: Path) -> None:
+    path = tmp_path / "sweep.toml"
+    grid = 'steps = 10\nalgos = ["m-sac"]\ntasks = ["tracking", "turn-ccw", "turn-cw"]\nbars = [3]\nseeds = [0]\n'
+    path.write_text(f'[sweep]\n{grid}suites = ["nominal-v0"]\n')
+    with pytest.raises(SweepError, match=r"other task versions than sweep\.version 1"):
+        load_sweep(path)
+    path.write_text(f'[sweep]\n{grid}version = 0\nsuites = ["nominal-v0"]\n')
+    assert load_sweep(path).train[0].version == 0

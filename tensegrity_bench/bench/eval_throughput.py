@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 import torch
 
-from tensegrity_bench.envs.robot import Robot
+from tensegrity_bench.envs.robot import Robot, TorqueSpeedLimit
 from tensegrity_bench.evaluation.evaluate import evaluate
 from tensegrity_bench.evaluation.suites import get_suite
 from tensegrity_bench.policy import Policy, PolicyMeta, save_policy
@@ -111,10 +111,7 @@ def _replay(episodes: list[_Episode]) -> tuple[float, bool]:
     for e, ctrl, stiffness, gravity, varying in plans:
         model, data = models[e.xml], datas[e.xml]
         substeps = e.substeps
-        limited = model.nuser_actuator >= 2 and bool(np.any(model.actuator_user[:, 0] > 0))
-        fmax = -model.actuator_forcerange[:, 0].copy()
-        if limited:
-            slope, floor = -fmax / model.actuator_user[:, 0], -model.actuator_user[:, 1]
+        limit = TorqueSpeedLimit.of(model)
         model.tendon_stiffness[:], model.opt.gravity[:] = stiffness[0], gravity[0]
         start = time.perf_counter()
         mujoco.mj_setState(model, data, e.state, _STATE)
@@ -123,18 +120,16 @@ def _replay(episodes: list[_Episode]) -> tuple[float, bool]:
             if varying:
                 model.tendon_stiffness[:], model.opt.gravity[:] = stiffness[k], gravity[k]
             data.ctrl[:] = ctrl[k]
-            if limited:
-                for _ in range(substeps):
-                    np.clip(data.actuator_velocity * slope - fmax, -fmax, floor, out=model.actuator_forcerange[:, 0])
-                    mujoco.mj_step2(model, data)
-                    mujoco.mj_step1(model, data)
+            if limit is not None:
+                limit.step(model, data, substeps)
                 continue
             mujoco.mj_step2(model, data)
             if substeps > 1:
                 mujoco.mj_step(model, data, substeps - 1)
             mujoco.mj_step1(model, data)
         elapsed += time.perf_counter() - start
-        model.actuator_forcerange[:, 0] = -fmax
+        if limit is not None:
+            limit.release(model)
         same = same and np.array_equal(data.qpos, e.final_qpos)
     return elapsed, same
 

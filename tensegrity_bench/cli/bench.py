@@ -9,38 +9,72 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from tensegrity_bench.bench.env_overhead import measure
+from tensegrity_bench.bench.env_overhead import EnvOverhead, measure
 from tensegrity_bench.cli.errors import UserError
 from tensegrity_bench.envs import ENV_IDS
 
 
 def bench_env(
     bars: Annotated[list[int] | None, typer.Option("--bars", help="Bar counts to measure; repeatable.")] = None,
-    env_id: Annotated[str, typer.Option("--env", help="Env id.")] = "tbench/Tracking-v0",
+    env_ids: Annotated[
+        list[str] | None, typer.Option("--env", help="Env ids; repeatable (default: Tracking-v1 and Tracking-v0).")
+    ] = None,
     steps: Annotated[int, typer.Option(help="Control steps per side and round (one episode).")] = 500,
     rounds: Annotated[int, typer.Option(help="Rounds (episodes, lockstep blocks); the median round counts.")] = 9,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
 ) -> None:
-    """Measure the env's overhead over raw mujoco.mj_step (same model, 20 substeps, same trajectory)."""
-    if env_id not in ENV_IDS:
-        raise UserError(f"--env must be one of {', '.join(ENV_IDS)}, got {env_id!r}")
+    """Measure the env's overhead over raw MuJoCo (same model and substeps, same trajectory).
+
+    On v1 models the raw side includes the motors' torque-speed limit (physics), and the table
+    gives that limit's share of the raw step; with several ids the last column compares each
+    env step's cost with the first id's at the same bars and observation.
+    """
+    env_ids = env_ids or ["tbench/Tracking-v1", "tbench/Tracking-v0"]
+    for env_id in env_ids:
+        if env_id not in ENV_IDS:
+            raise UserError(f"--env must be one of {', '.join(ENV_IDS)}, got {env_id!r}")
     if steps < 1 or rounds < 1:
         raise UserError(f"--steps and --rounds must be >= 1, got {steps} and {rounds}")
-    results = [measure(env_id, n, mode, steps, rounds) for n in (bars or [3, 5]) for mode in ("flat", "graph")]
+    results = [
+        measure(env_id, n, mode, steps, rounds)
+        for n in (bars or [3, 5])
+        for mode in ("flat", "graph")
+        for env_id in env_ids
+    ]
+    first = {(r.bars, r.obs_mode): r for r in reversed(results) if r.env_id == env_ids[0]}
+
+    def cost_vs_first(r: EnvOverhead) -> float:
+        return first[(r.bars, r.obs_mode)].env_steps_per_s / r.env_steps_per_s
+
     if as_json:
-        typer.echo(json.dumps([{**r.__dict__, "overhead": r.overhead} for r in results]))
+        typer.echo(
+            json.dumps(
+                [
+                    {
+                        **r.__dict__,
+                        "overhead": r.overhead,
+                        "limit_share": r.limit_share,
+                        "cost_vs_first": cost_vs_first(r),
+                    }
+                    for r in results
+                ]
+            )
+        )
         return
-    table = Table(title=f"{env_id}: control steps/s (20 x 1 ms physics), median of {rounds} x {steps}, goal <= 10 %")
-    for col in ("bars", "obs", "raw mj_step", "env.step", "overhead", "same trajectory"):
+    table = Table(title=f"control steps/s (1 ms physics steps), median of {rounds} x {steps}, goal <= 10 % overhead")
+    for col in ("env", "bars", "obs", "raw", "env.step", "overhead", "limit share", "same", f"cost / {env_ids[0]}"):
         table.add_column(col, justify="right")
     for r in results:
         table.add_row(
+            r.env_id.removeprefix("tbench/"),
             str(r.bars),
             r.obs_mode,
             f"{r.raw_steps_per_s:,.0f}",
             f"{r.env_steps_per_s:,.0f}",
             f"{100 * r.overhead:+.1f} %",
+            "-" if r.limit_share is None else f"{100 * r.limit_share:.0f} %",
             "yes" if r.same_trajectory else "NO",
+            f"{cost_vs_first(r):.2f}x",
         )
     Console().print(table)
 

@@ -65,7 +65,7 @@ def eval_cmd(
     from tensegrity_bench.evaluation.suites import quick as quick_suite
     from tensegrity_bench.policy import Policy, PolicyError
 
-    if suite == "hardware":
+    if suite.removesuffix("-v0") == "hardware":
         raise UserError("the hardware suite runs on the robot: use `tbench hw eval` (with --twin for the digital twin)")
     try:
         chosen = get_suite(suite)

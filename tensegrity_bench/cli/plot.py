@@ -15,12 +15,13 @@ FIGURES = Path("results") / "figures"
 
 def _results(path: Path, suite: str | None = None) -> dict:
     from tensegrity_bench.evaluation.results import ResultsError, read_results
+    from tensegrity_bench.evaluation.suites import suite_of
 
     try:
         data = read_results(path)
     except ResultsError as err:
         raise UserError(str(err)) from None
-    if suite is not None and data.get("suite") != suite:
+    if suite is not None and suite_of(data).removesuffix("-v0") != suite:
         raise UserError(f"{path} is a {data.get('suite')!r} result; this figure needs the {suite!r} suite")
     return data
 

@@ -11,7 +11,7 @@ from tensegrity_bench.cli.errors import UserError
 
 
 def sweep_cmd(
-    file: Annotated[Path, typer.Argument(help="Sweep file (TOML), e.g. baselines/sweep_reference.toml.")],
+    file: Annotated[Path, typer.Argument(help="Sweep file (TOML), e.g. baselines/v0/sweep_reference.toml.")],
     backend: Annotated[str, typer.Option(help="'local' (process pool) or 'ray'.")] = "local",
     address: Annotated[str | None, typer.Option(help="Ray cluster address (default: start a local instance).")] = None,
     workers: Annotated[int, typer.Option(help="Jobs at a time (local) / local Ray CPUs = workers x threads.")] = 1,

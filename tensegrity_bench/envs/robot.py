@@ -37,6 +37,47 @@ INSTABILITY_WARNINGS = (
 )
 
 
+class TorqueSpeedLimit:
+    """The motors' torque-speed limit of a model (actuator ``user`` = no-load speed, force floor).
+
+    The lower force limit of each actuator is max(-Fmax, min(-floor, -Fmax (1 + v / v0))), v its
+    length rate: the authors' per-substep update (FIDELITY.md row 3), applied here before every
+    physics step from the velocities of the state that step integrates from.
+    """
+
+    def __init__(self, speed: np.ndarray, floor: np.ndarray, fmax: np.ndarray) -> None:
+        if np.any(speed <= 0):
+            raise ValueError("a torque-speed limit needs a positive no-load speed on every actuator")
+        self.slope, self.low, self.high = -fmax / speed, -fmax, -floor
+        self._out = np.empty(len(speed))
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel) -> TorqueSpeedLimit | None:
+        """The model's limit, or None when its actuators carry none (v0 models)."""
+        if model.nuser_actuator < 2 or not np.any(model.actuator_user[:, 0] > 0):
+            return None
+        user = model.actuator_user
+        return cls(user[:, 0].copy(), user[:, 1].copy(), -model.actuator_forcerange[:, 0].copy())
+
+    def apply(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Set the lower force limits from ``data``'s actuator velocities (after ``mj_step1``)."""
+        out = self._out
+        np.multiply(data.actuator_velocity, self.slope, out=out)
+        out += self.low
+        np.clip(out, self.low, self.high, out=model.actuator_forcerange[:, 0])
+
+    def step(self, model: mujoco.MjModel, data: mujoco.MjData, substeps: int) -> None:
+        """``substeps`` physics steps from a state after ``mj_step1``, the limit set before each."""
+        for _ in range(substeps):
+            self.apply(model, data)
+            mujoco.mj_step2(model, data)
+            mujoco.mj_step1(model, data)
+
+    def release(self, model: mujoco.MjModel) -> None:
+        """Put the constant force range back (-Fmax, 0)."""
+        model.actuator_forcerange[:, 0] = self.low
+
+
 @functools.lru_cache(maxsize=16)
 def _compiled(xml: str) -> mujoco.MjModel:
     """Compile each MJCF once per process (10 ms); robots take copies (0.3 ms)."""
@@ -74,7 +115,7 @@ class Robot:
         self.nominal_tendon_stiffness = self.model.tendon_stiffness.copy()  # N/m, perturbations restore it
         self.nominal_gravity = self.model.opt.gravity.copy()
         self.heading_sign = heading_sign  # +1: v0's heading; -1: the authors' (v1), v0's + pi
-        self._speed_limit = self._torque_speed_limit()
+        self._speed_limit = TorqueSpeedLimit.of(self.model)
         self._warnings = self.data.warning.number  # live view of MuJoCo's warning counters
         codes = sorted(int(w) for w in INSTABILITY_WARNINGS)
         if codes != list(range(codes[0], codes[-1] + 1)):
@@ -87,27 +128,10 @@ class Robot:
         self._frame[0] = 1.0 / self.n_caps
         self._frame[1, 1::2], self._frame[1, 0::2] = 1.0 / self.bars, -1.0 / self.bars
 
-    def _torque_speed_limit(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-        """(slope N/(m/s), -Fmax, -floor, scratch) per actuator for the lower force limit, or None."""
-        if self.model.nuser_actuator < 2 or not np.any(self.model.actuator_user[:, 0] > 0):
-            return None
-        speed, floor = self.model.actuator_user[:, 0].copy(), self.model.actuator_user[:, 1].copy()
-        if np.any(speed <= 0):
-            raise ValueError("a torque-speed limit needs a positive no-load speed on every actuator")
-        fmax = -self.model.actuator_forcerange[:, 0].copy()
-        return -fmax / speed, -fmax, -floor, np.empty(self.n_act)
-
     @property
     def has_torque_speed_limit(self) -> bool:
         """Whether the motors' pull falls with reel-in speed (v1 models)."""
         return self._speed_limit is not None
-
-    def _limit_force(self) -> None:
-        """Lower force limit max(-Fmax, min(-floor, -Fmax (1 + v / v0))) from the current velocities."""
-        slope, low, high, out = self._speed_limit  # type: ignore[misc]
-        np.multiply(self.data.actuator_velocity, slope, out=out)
-        out += low
-        np.clip(out, low, high, out=self.model.actuator_forcerange[:, 0])
 
     # --- state -------------------------------------------------------------------------------
     def caps(self) -> np.ndarray:
@@ -160,11 +184,7 @@ class Robot:
         """Hold the length commands for one control step (``substeps`` physics steps)."""
         self.data.ctrl[:] = lengths
         if self._speed_limit is not None:
-            model, data = self.model, self.data
-            for _ in range(self.substeps):
-                self._limit_force()
-                mujoco.mj_step2(model, data)
-                mujoco.mj_step1(model, data)
+            self._speed_limit.step(self.model, self.data, self.substeps)
             return
         mujoco.mj_step2(self.model, self.data)
         if self.substeps > 1:

@@ -168,6 +168,10 @@ for _name in _DESCRIPTIONS:
     _register_both(_name)
 
 
-def v0_name(name: str) -> str:
-    """The v0 suite a results file of suite ``name`` at suite version 1 belongs to (results before v1)."""
-    return name if name.endswith("-v0") else f"{name}-v0"
+def suite_of(results: dict[str, Any]) -> str:
+    """The suite a results file belongs to: files made before v1 name ``nominal`` at suite version 1,
+    which is ``nominal-v0`` now (the v0 tasks); every other file names its suite."""
+    name, version = results["suite"], results["suite_version"]
+    if version == 1 and not name.endswith("-v0") and f"{name}-v0" in SUITES:
+        return f"{name}-v0"
+    return name
