@@ -43,6 +43,8 @@ def test_generate_writes_three_files_and_is_byte_identical(tmp_path: Path, monke
         (["--set", "colour=red"], "unknown spec key 'colour'"),
         (["--set", "prestress"], "--set takes KEY=VALUE"),
         (["--family", "nope"], "unknown morphology family 'nope'"),
+        (["--physics", "v2"], "unknown physics variant 'v2'; known: v1, v0"),
+        (["--bars", "4", "--set", "prestress=350", "--set", "passive_stiffness=300"], "past their own length"),
     ],
 )
 def test_bad_input_is_one_line_and_writes_nothing(

@@ -6,6 +6,7 @@ import math
 import warnings
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
@@ -312,3 +313,40 @@ def test_v0_ids_reproduce_the_episodes_recorded_before_v1(
     got = (*info["com_xy"], info["yaw"], ret)
     assert got == pytest.approx(expected, rel=1e-9, abs=1e-9)
     env.close()
+
+
+def test_torque_speed_limit_follows_the_authors_formula_and_bounds_reel_in() -> None:
+    from tensegrity_bench.envs.robot import Robot, TorqueSpeedLimit
+    from tensegrity_bench.morphology import load_morphology
+
+    robot = Robot(load_morphology(3))
+    limit = TorqueSpeedLimit.of(robot.model)
+    assert limit is not None and TorqueSpeedLimit.of(Robot(load_morphology(3, physics="v0")).model) is None
+    speeds = np.array([0.3, 0.0, -0.05, -0.1, -0.17, -0.5])  # m/s, < 0 reeling in
+    robot.data.actuator_velocity[:] = speeds
+    limit.apply(robot.model, robot.data)
+    expected = [max(-267.0, min(-4.0, 267.0 * (-v / 0.17 - 1.0))) for v in speeds]  # authors' code
+    assert robot.model.actuator_forcerange[:, 0] == pytest.approx(expected)
+    # Step response from the settled home pose: one cable to its minimum reels in at most 0.17 m/s.
+    mujoco.mj_resetDataKeyframe(robot.model, robot.data, robot.model.key("home").id)
+    mujoco.mj_step1(robot.model, robot.data)
+    command = robot.nominal_length.copy()
+    command[0] = 0.1
+    fastest = 0.0
+    for _ in range(100):
+        robot.step(command)
+        fastest = max(fastest, -float(robot.data.actuator_velocity[0]))
+    assert 0.05 < fastest < 0.17
+
+
+def test_info_lists_the_v1_ids_first_and_no_suite_mixes_versions(monkeypatch, capsys) -> None:
+    from tensegrity_bench.evaluation.suites import SUITES
+
+    from .test_cli import run_cli
+
+    assert run_cli(["info"], monkeypatch) == 0
+    out = capsys.readouterr().out
+    assert "tbench/Tracking-v1, tbench/Tracking-v0" in out and "tbench/TurnCW-v1, tbench/TurnCW-v0" in out
+    for name, build in SUITES.items():
+        versions = {c.version for c in build().cells}
+        assert versions == ({0} if name.endswith("-v0") else {1}), name

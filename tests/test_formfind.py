@@ -69,6 +69,10 @@ def test_segment_distance() -> None:
 def test_every_bar_count_generates_with_the_family_defaults(bars: int) -> None:
     from tensegrity_bench.generator.build import generate
 
-    morph = generate(load_spec(overrides={"bars": bars}))
+    spec = load_spec(overrides={"bars": bars})
+    morph = generate(spec)
     assert morph.summary["resting_faces"] >= bars  # N quads or 2N triangles, by the twist
     assert morph.summary["equilibrium_residual_N"] < 1e-9
+    assert morph.summary["slack_cables"] == 0  # every cable taut in the settled home pose
+    low, high = morph.summary["home_passive_tension_N"]
+    assert 0.5 * spec.prestress < low <= high < 1.5 * spec.prestress  # the prestress is held under gravity

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import mujoco
@@ -140,3 +141,26 @@ def test_committed_morphologies_match_the_generator(bars: int, physics: str) -> 
         assert committed.read_bytes() == data, f"{committed} is stale: run `make morphologies`"
     assert (folder / f"prism{bars}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     json.loads((folder / f"prism{bars}.graph.json").read_text())
+
+
+def test_v1_cable_sites_sit_on_the_cap_surface_facing_the_other_end() -> None:
+    """FIDELITY.md row 2: 0.0675 m off the rod axis, 0.668 m from the rod centre."""
+    morph = morphology(3)
+    model, data = _load(morph)
+    for s in range(model.nsite):
+        name = model.site(s).name
+        if "_to_" not in name:
+            continue
+        cap, other = (int(x) for x in name.removeprefix("cap_").split("_to_"))
+        local = model.site_pos[s]
+        assert math.hypot(local[0], local[1]) == pytest.approx(0.0675, abs=1e-6)
+        assert abs(local[2]) == pytest.approx(0.668, abs=1e-6)
+        # At the settled pose the site lies on the side of the axis that faces the other end.
+        rod = model.site_bodyid[s]
+        axis = data.xmat[rod].reshape(3, 3)[:, 2]
+        radial = data.site_xpos[s] - data.xpos[rod] - (data.site_xpos[s] - data.xpos[rod]) @ axis * axis
+        toward = data.site_xpos[model.site(f"cap_{other}").id] - data.site_xpos[model.site(f"cap_{cap}").id]
+        assert radial @ (toward - toward @ axis * axis) > 0
+    assert model.nuser_actuator == 2 and np.allclose(model.actuator_user[:, :2], [0.17, 4.0])
+    v0, _ = _load(morphology(3, "v0"))
+    assert v0.nuser_actuator == 0 and not any("_to_" in v0.site(s).name for s in range(v0.nsite))

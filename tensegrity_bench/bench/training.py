@@ -1,6 +1,6 @@
 """Training-speed benchmark: G-SAC-2 (fast and naive actor), M-SAC and Stable-Baselines3 SAC.
 
-Every side runs the same env (3-bar tracking, flat observations) with the same settings (batch 128,
+Every side runs the same env (3-bar Tracking-v1, flat observations) with the same settings (batch 128,
 one update per env step, 2 x 128 networks) in this one process, one after the other, after an
 untimed warm-up that fills the replay buffer and warms the caches. The figures that matter are the
 ratios; absolute steps/s drift with the machine's load.
@@ -19,12 +19,13 @@ from tensegrity_bench.baselines.replay import ReplayBuffer
 from tensegrity_bench.baselines.sac import SACAgent, SACConfig, export
 from tensegrity_bench.bench import machine
 
+ENV_ID = "tbench/Tracking-v1"  # the default task; every side steps it
 WARMUP_STEPS = 300
 INFERENCE_SAMPLES = 1000
 
 
 def _sac_steps_per_s(algo: str, steps: int, naive: bool = False, layers: int = 2) -> float:
-    env = gym.make("tbench/Tracking-v0", bars=3)
+    env = gym.make(ENV_ID, bars=3)
     agent = SACAgent(SACConfig(algo=algo, layers=layers), env, naive=naive)
     buffer = ReplayBuffer(WARMUP_STEPS + steps + 1, *env.observation_space.shape, env.action_space.shape[0])
     rng = np.random.default_rng(0)
@@ -49,7 +50,7 @@ def _sac_steps_per_s(algo: str, steps: int, naive: bool = False, layers: int = 2
 def _sb3_sac_steps_per_s(steps: int) -> float:
     from stable_baselines3 import SAC
 
-    env = gym.make("tbench/Tracking-v0", bars=3)
+    env = gym.make(ENV_ID, bars=3)
     model = SAC(
         "MlpPolicy",
         env,
@@ -75,8 +76,8 @@ def _inference_p50_us() -> float:
 
     from tensegrity_bench.policy import Policy
 
-    env = gym.make("tbench/Tracking-v0", bars=3, obs_mode="graph")
-    agent = SACAgent(SACConfig(algo="g-sac"), gym.make("tbench/Tracking-v0", bars=3))
+    env = gym.make(ENV_ID, bars=3, obs_mode="graph")
+    agent = SACAgent(SACConfig(algo="g-sac"), gym.make(ENV_ID, bars=3))
     with tempfile.TemporaryDirectory() as tmp:
         policy = Policy(export(agent, Path(tmp) / "p.pt", "bench"))
     policy.bind(env)

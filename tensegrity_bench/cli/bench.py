@@ -6,6 +6,7 @@ import json
 from typing import Annotated
 
 import typer
+from rich import box
 from rich.console import Console
 from rich.table import Table
 
@@ -61,8 +62,12 @@ def bench_env(
             )
         )
         return
-    table = Table(title=f"control steps/s (1 ms physics steps), median of {rounds} x {steps}, goal <= 10 % overhead")
-    for col in ("env", "bars", "obs", "raw", "env.step", "overhead", "limit share", "same", f"cost / {env_ids[0]}"):
+    table = Table(
+        title=f"control steps/s, median of {rounds} x {steps} (goal: overhead <= 10 %)",
+        caption=f"raw: MuJoCo (+ the torque-speed limit on v1); limit: its share of raw; cost: vs {env_ids[0]}",
+        box=box.SIMPLE_HEAD,
+    )
+    for col in ("env", "N", "obs", "raw", "env", "overhead", "limit", "same", "cost"):
         table.add_column(col, justify="right")
     for r in results:
         table.add_row(

@@ -77,6 +77,7 @@ def generate(
         ("force-density nullity", lambda s: str(s["force_density_nullity"])),
         ("resting faces", lambda s: str(s["resting_faces"])),
         ("gravity sag vs form-found", lambda s: f"{100 * s['home_shape_error']:.1f} %"),
+        ("cross-cable tension at home", lambda s: "{:.0f}-{:.0f} N".format(*s["home_passive_tension_N"])),
     ]
     table = Table(title=f"written to {out}/")
     table.add_column("")

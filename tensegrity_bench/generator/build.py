@@ -22,6 +22,7 @@ from tensegrity_bench.generator.formfind import (
     form_find,
     min_rod_clearance,
     nominal_setpoints,
+    passive_rest_lengths,
 )
 from tensegrity_bench.generator.graph import build_graph
 from tensegrity_bench.generator.mjcf import build_mjcf
@@ -131,6 +132,13 @@ def generate(spec: PrismSpec) -> Morphology:
         raise SpecError(
             f"rods touch in the rest shape (axis gap {clearance:.4f} m <= 2 x rod_radius); lower rod_radius"
         )
+    rest = passive_rest_lengths(spec, form)[[m.kind == PASSIVE for m in form.members]]
+    if rest.min() <= 0:
+        stretch = spec.prestress / spec.passive_stiffness
+        raise SpecError(
+            f"prestress / passive_stiffness = {stretch:.3f} m stretches the cross cables past their own length "
+            f"(rest length {rest.min():.3f} m <= 0); lower prestress or raise passive_stiffness"
+        )
     setpoints = nominal_setpoints(spec, form)
     if not np.all((setpoints > spec.active_length_min) & (setpoints < spec.active_length_max)):
         raise SpecError(
@@ -164,6 +172,10 @@ def generate(spec: PrismSpec) -> Morphology:
     xml = build_mjcf(spec, form, pos0, quat0, keyframes)
     morph = Morphology(spec, form, xml, build_graph(spec, form), rest_qpos)
     morph.summary = _summary(morph, clearance)
+    if morph.summary["slack_cables"]:
+        raise GenerationError(
+            f"{morph.summary['slack_cables']} cable(s) slack in the settled home pose; raise prestress"
+        )
     return morph
 
 
@@ -178,6 +190,9 @@ def _summary(morph: Morphology, clearance: float) -> dict[str, Any]:
     home_d = np.linalg.norm(caps[:, None] - caps[None], axis=-1)
     off = ~np.eye(len(caps), dtype=bool)
     kinds = np.array([m.kind for m in form.members])
+    passive = model.tendon_stiffness > 0
+    stretch = data.ten_length[passive] - model.tendon_lengthspring[passive, 1]
+    held = model.tendon_stiffness[passive] * np.maximum(stretch, 0.0)  # N, pull of each cross cable at home
     return {
         "bars": spec.bars,
         "nodes": 2 * spec.bars,
@@ -194,6 +209,8 @@ def _summary(morph: Morphology, clearance: float) -> dict[str, Any]:
         "resting_faces": len(morph.rest_qpos),
         "rod_clearance_m": clearance,
         "home_shape_error": float(np.max(np.abs(home_d[off] - rest_d[off]) / rest_d[off])),
+        "home_passive_tension_N": (float(held.min()), float(held.max())),
+        "slack_cables": int(np.sum(stretch <= 0) + np.sum(data.actuator_force >= 0)),
     }
 
 
