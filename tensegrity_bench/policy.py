@@ -46,6 +46,7 @@ class PolicyMeta:
     name: str
     format: int = POLICY_FORMAT
     version: int = 0  # task version trained on (tbench/<Task>-v<version>); files before v1 lack it: 0
+    morphology: str = ""  # SHA-256 digest of the morphology trained on (tensegrity_bench.morphology); "" unknown
 
     @classmethod
     def from_json(cls, text: str, source: str) -> PolicyMeta:
@@ -67,10 +68,13 @@ class PolicyMeta:
         for key in ("task", "algo", "name"):
             if not isinstance(raw[key], str):
                 raise PolicyError(f"{source}: {key} must be a string, got {raw[key]!r}")
-        version = raw.get("version", 0)
+        version, morphology = raw.get("version", 0), raw.get("morphology", "")
         if isinstance(version, bool) or not isinstance(version, int) or version < 0:
             raise PolicyError(f"{source}: version must be a whole number >= 0, got {version!r}")
-        return cls(raw["obs_mode"], raw["task"], raw["bars"], raw["algo"], raw["name"], raw["format"], version)
+        if not isinstance(morphology, str):
+            raise PolicyError(f"{source}: morphology must be a digest string, got {morphology!r}")
+        fields = (raw["obs_mode"], raw["task"], raw["bars"], raw["algo"], raw["name"], raw["format"])
+        return cls(*fields, version, morphology)
 
 
 def sha256_of(path: Path) -> str:
@@ -191,12 +195,17 @@ class _SB3Deterministic(torch.nn.Module):
         return torch.clamp(self.policy._predict(obs, deterministic=True), -1.0, 1.0)
 
 
-def export_sb3(model: Any, path: str | os.PathLike[str], task: str, bars: int, name: str, version: int = 0) -> Path:
-    """Export a Stable-Baselines3 model trained on a flat tbench env (task ``version``) as a policy file (traced)."""
+def export_sb3(
+    model: Any, path: str | os.PathLike[str], task: str, bars: int, name: str, version: int = 0, morphology: str = ""
+) -> Path:
+    """Export a Stable-Baselines3 model trained on a flat tbench env as a policy file (traced).
+
+    ``version`` is the task version and ``morphology`` the digest of the model it was trained on.
+    """
     policy = model.policy.to("cpu").eval()
     dim = int(np.prod(model.observation_space.shape))
     example = torch.zeros(2, dim)
-    meta = PolicyMeta("flat", task, bars, type(model).__name__.lower(), name, version=version)
+    meta = PolicyMeta("flat", task, bars, type(model).__name__.lower(), name, version=version, morphology=morphology)
     with torch.no_grad():
         traced = torch.jit.trace(_SB3Deterministic(policy), example, check_trace=False)
     return save_policy(traced, path, meta)

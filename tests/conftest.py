@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import functools
+import os
+import tempfile
 
 import pytest
 
 from tensegrity_bench.generator.build import Morphology, generate
 from tensegrity_bench.generator.spec import load_spec
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """A fresh morphology cache per test session (subprocesses inherit it): no test reads a user's."""
+    os.environ["TBENCH_CACHE"] = tempfile.mkdtemp(prefix="tbench-cache-")
 
 
 @functools.cache

@@ -235,3 +235,26 @@ def test_tracking_metrics_of_known_paths() -> None:
     back = tracking_metrics(np.array([[0.0, 0.0], [-1.0, 0.0]]), start, target)
     assert back["approach"] == pytest.approx(-0.5) and back["success"] == 0.0 and back["progress"] == -1.0
     assert tracking_metrics(np.array([[0.0, 0.0], [2.0, 2.0]]), start, target)["approach"] == pytest.approx(0.0)
+
+
+def test_eval_on_a_users_morphology_file_names_its_digest(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    models = tmp_path / "my_models"
+    args = ["generate", "--bars", "5", "--set", "prestress=350", "--out", str(models), "--no-preview"]
+    assert run_cli(args, monkeypatch) == 0
+    policy = write(tmp_path / "edge.pt", EdgePolicy(), obs_mode="graph")
+    out = tmp_path / "m.json"
+    args = ["eval", str(policy), "--suite", "nominal", "--quick", "--morphology", str(models / "prism5.xml")]
+    assert run_cli([*args, "--out", str(out)], monkeypatch) == 0
+    from tensegrity_bench.morphology import load_morphology, load_morphology_file
+
+    digest = load_morphology_file(models / "prism5.xml").digest
+    assert digest != load_morphology(5).digest  # 350 N is not the family's 5-bar robot
+    cells = json.loads(out.read_text())["cells"]
+    assert all(
+        c["bars"] == 5 and c["morphology"] == {"source": str(models / "prism5.xml"), "sha256": digest} for c in cells
+    )
+    bad = run_cli(
+        ["eval", str(policy), "--suite", "cross-morphology", "--quick", "--morphology", str(models / "prism5.xml")],
+        monkeypatch,
+    )
+    assert bad != 0 and not (tmp_path / "results").exists()

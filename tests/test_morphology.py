@@ -164,3 +164,30 @@ def test_v1_cable_sites_sit_on_the_cap_surface_facing_the_other_end() -> None:
     assert model.nuser_actuator == 2 and np.allclose(model.actuator_user[:, :2], [0.17, 4.0])
     v0, _ = _load(morphology(3, "v0"))
     assert v0.nuser_actuator == 0 and not any("_to_" in v0.site(s).name for s in range(v0.nsite))
+
+
+def test_a_generated_file_pair_loads_as_an_env_and_names_its_digest(tmp_path: Path) -> None:
+    import gymnasium as gym
+
+    from tensegrity_bench.morphology import MorphologyError, load_morphology, load_morphology_file
+
+    for name, data in morphology_files(morphology(4), preview=False).items():
+        (tmp_path / name).write_bytes(data)
+    env = gym.make("tbench/Tracking-v1", morphology=tmp_path / "prism4.xml").unwrapped
+    assert env.bars == 4 and env.morphology.source == str(tmp_path / "prism4.xml")
+    assert env.morphology.digest == load_morphology(4).digest  # the same model as bars=4 loads
+    assert load_morphology(4).source == "morphologies/prism4.xml"  # the committed files
+    with pytest.raises(ValueError, match="bars=3 but morphology"):
+        gym.make("tbench/Tracking-v1", bars=3, morphology=tmp_path / "prism4.xml")
+    (tmp_path / "prism4.graph.json").write_text("{not json")
+    with pytest.raises(MorphologyError, match="not valid JSON"):
+        load_morphology_file(tmp_path / "prism4.xml")
+    (tmp_path / "prism4.graph.json").unlink()
+    with pytest.raises(MorphologyError, match=r"no prism4\.graph\.json beside it"):
+        load_morphology_file(tmp_path / "prism4.xml")
+    old = json.loads(morphology_files(morphology(4), preview=False)["prism4.graph.json"])
+    del old["spec"]
+    (tmp_path / "old.xml").write_text(morphology(4).xml)
+    (tmp_path / "old.graph.json").write_text(json.dumps(old))
+    with pytest.raises(MorphologyError, match="no spec in the graph"):
+        load_morphology_file(tmp_path / "old.xml")

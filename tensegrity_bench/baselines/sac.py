@@ -38,6 +38,7 @@ class SACConfig:
     task: str = "tracking"  # tracking, turn-ccw, turn-cw
     version: int = 1  # task version, env tbench/<Task>-v<version> (config.json files before v1 lack it: 0)
     task_kwargs: dict[str, Any] = field(default_factory=dict)  # the task's keywords (v1: alive=False, weights)
+    morphology: str | None = None  # an MJCF file (graph JSON beside it) to train on instead of the family's
     bars: int = 3  # morphology trained on
     steps: int = 100_000  # env steps in total
     seed: int = 0  # seeds torch, numpy and every episode
@@ -203,15 +204,15 @@ class ExportedFlatPolicy(nn.Module):
         return torch.tanh(self.net(obs)[..., : self.act_dim])
 
 
-def export(agent: SACAgent, path: Path, name: str) -> Path:
-    """Write the agent's deterministic policy as a tbench policy file."""
+def export(agent: SACAgent, path: Path, name: str, morphology: str = "") -> Path:
+    """Write the agent's deterministic policy as a tbench policy file (``morphology``: the digest trained on)."""
     cfg = agent.config
     if cfg.algo == "g-sac":
         module: nn.Module = ExportedGraphPolicy(agent.actor.actor)
-        meta = PolicyMeta("graph", cfg.task, cfg.bars, f"g-sac-{cfg.layers}", name, version=cfg.version)
+        obs_mode, algo = "graph", f"g-sac-{cfg.layers}"
     else:
-        module = ExportedFlatPolicy(agent.actor)
-        meta = PolicyMeta("flat", cfg.task, cfg.bars, "m-sac", name, version=cfg.version)
+        module, obs_mode, algo = ExportedFlatPolicy(agent.actor), "flat", "m-sac"
+    meta = PolicyMeta(obs_mode, cfg.task, cfg.bars, algo, name, version=cfg.version, morphology=morphology)
     return save_policy(module, path, meta)
 
 
@@ -231,8 +232,9 @@ def train(
     """
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    env = make(config.task, config.version, bars=config.bars, **config.task_kwargs)
-    eval_env = make(config.task, config.version, bars=config.bars, **config.task_kwargs)
+    where = {"bars": config.bars, "morphology": config.morphology}
+    env = make(config.task, config.version, **where, **config.task_kwargs)
+    eval_env = make(config.task, config.version, **where, **config.task_kwargs)
     agent = SACAgent(config, env)
     buffer = ReplayBuffer(
         min(config.buffer_size, config.steps), *env.observation_space.shape, env.action_space.shape[0]
@@ -299,7 +301,7 @@ def train(
     _checkpoint(run, agent, buffer, rng, step, episode, wall_offset + time.perf_counter() - start)
     env.close()
     eval_env.close()
-    return export(agent, run / "policy.pt", run.name)
+    return export(agent, run / "policy.pt", run.name, env.unwrapped.morphology.digest)
 
 
 def evaluate_return(agent: SACAgent, env: Any, seed: int) -> float:

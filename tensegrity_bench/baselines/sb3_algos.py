@@ -32,6 +32,7 @@ class SB3Config:
     task: str = "tracking"
     version: int = 1  # task version, env tbench/<Task>-v<version> (config.json files before v1 lack it: 0)
     task_kwargs: dict[str, Any] = field(default_factory=dict)  # the task's keywords (v1: alive=False, weights)
+    morphology: str | None = None  # an MJCF file (graph JSON beside it) to train on instead of the family's
     bars: int = 3
     steps: int = 100_000
     seed: int = 0
@@ -76,8 +77,9 @@ def train_sb3(config: SB3Config, run: Path, resume: bool = False, on_progress: A
     from stable_baselines3.common.callbacks import BaseCallback
 
     torch.set_num_threads(config.threads)
-    env = make(config.task, config.version, bars=config.bars, **config.task_kwargs)
-    eval_env = make(config.task, config.version, bars=config.bars, **config.task_kwargs)
+    where = {"bars": config.bars, "morphology": config.morphology}
+    env = make(config.task, config.version, **where, **config.task_kwargs)
+    eval_env = make(config.task, config.version, **where, **config.task_kwargs)
     cls = PPO if config.algo == "ppo" else TD3
     ckpt = run / "checkpoint"
     if resume:
@@ -137,7 +139,8 @@ def train_sb3(config: SB3Config, run: Path, resume: bool = False, on_progress: A
     )
     env.close()
     eval_env.close()
-    return export_sb3(model, run / "policy.pt", config.task, config.bars, run.name, config.version)
+    digest = env.unwrapped.morphology.digest
+    return export_sb3(model, run / "policy.pt", config.task, config.bars, run.name, config.version, digest)
 
 
 def _eval(model: Any, env: gym.Env, seed: int) -> float:

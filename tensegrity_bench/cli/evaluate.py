@@ -55,6 +55,10 @@ def eval_cmd(
     workers: Annotated[
         int | None, typer.Option(help="Worker processes beside this one (default: cores - 1; 0 = this process only).")
     ] = None,
+    morphology: Annotated[
+        Path | None,
+        typer.Option(help="Run every cell on this MJCF (its .graph.json beside it) instead of the suite's robot."),
+    ] = None,
 ) -> None:
     """Score policy files on a fixed suite; writes a results JSON and prints a summary table."""
     from dataclasses import replace
@@ -78,6 +82,17 @@ def eval_cmd(
         if not cells:
             raise UserError(f"--task {task!r} selects no cell of suite {suite!r}")
         chosen = replace(chosen, cells=cells)
+    if morphology is not None:
+        from tensegrity_bench.morphology import MorphologyError, load_morphology_file
+
+        try:
+            model = load_morphology_file(morphology)
+        except MorphologyError as err:
+            raise UserError(str(err)) from None
+        if len({c.bars for c in chosen.cells}) > 1:
+            raise UserError(f"--morphology replaces the one robot of a suite; {suite!r} spans several bar counts")
+        cells = tuple(replace(c, bars=model.spec.bars, morphology=str(morphology)) for c in chosen.cells)
+        chosen = replace(chosen, cells=cells)
     if episodes is not None:
         if episodes < 1:
             raise UserError(f"--episodes must be >= 1, got {episodes}")
@@ -90,6 +105,14 @@ def eval_cmd(
     except PolicyError as err:
         raise UserError(str(err)) from None
     loaded = {t: loaded_by_path[p] for t, p in paths.items()}
+    versions = {c.version for c in chosen.cells} - {None}
+    for task, pol in sorted(loaded.items()):
+        if versions and pol.meta.version not in versions:  # a transfer across versions: allowed, and said
+            typer.echo(
+                f"note: {task} policy {pol.path} was trained on task version {pol.meta.version}; "
+                f"suite {chosen.name} runs version {', '.join(map(str, sorted(versions)))}",
+                err=True,
+            )
     name = (policy or next(iter(paths.values()))).stem
     out = out or Path("results") / f"{chosen.name}-{name}{'-quick' if quick else ''}.json"
     if out.is_dir():

@@ -49,6 +49,10 @@ def train(
         ),
     ] = None,
     bars: Annotated[int, typer.Option(help="Morphology to train on (3-12).")] = 3,
+    morphology: Annotated[
+        Path | None,
+        typer.Option(help="Train on this MJCF (its .graph.json beside it, from `tbench generate`) instead of --bars."),
+    ] = None,
     steps: Annotated[int, typer.Option(help="Env steps in total.")] = 100_000,
     seed: Annotated[int, typer.Option(help="Seed of torch, numpy and every episode.")] = 0,
     out: Annotated[
@@ -102,6 +106,13 @@ def train(
             raise UserError(f"--bars must be a whole number from 3 to 12, got {bars}")
         if steps < 1:
             raise UserError(f"--steps must be >= 1, got {steps}")
+        if morphology is not None:
+            from tensegrity_bench.morphology import MorphologyError, load_morphology_file
+
+            try:
+                bars = load_morphology_file(morphology).spec.bars
+            except MorphologyError as err:
+                raise UserError(str(err)) from None
         task_kwargs = parse_task_options(task_option or [])
         from tensegrity_bench.envs.tasks import make_task, task_versions
 
@@ -118,6 +129,7 @@ def train(
             "task": task,
             "version": version,
             "task_kwargs": task_kwargs,
+            "morphology": None if morphology is None else str(morphology),
             "bars": bars,
             "steps": steps,
             "seed": seed,

@@ -33,6 +33,7 @@ v1 episodes also on the task's own stop, named in ``info["termination"]`` (``suc
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -45,7 +46,7 @@ from tensegrity_bench.envs import tasks_v1 as _tasks_v1  # noqa: F401  (register
 from tensegrity_bench.envs.robot import Robot
 from tensegrity_bench.envs.tasks import TASK_DIM, Task, make_task, task_versions
 from tensegrity_bench.generator.graph import EDGE_TYPES, edge_arrays
-from tensegrity_bench.morphology import load_morphology
+from tensegrity_bench.morphology import load_morphology, load_morphology_file
 from tensegrity_bench.perturbations import Perturbation, parse_perturbations
 
 EPISODE_STEPS = 500  # v0: 10 s at 50 Hz (our choice; the paper does not state its episode length)
@@ -116,7 +117,7 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
     def __init__(
         self,
         task: str = "tracking",
-        bars: int = 3,
+        bars: int | None = None,
         obs_mode: str = "flat",
         render_mode: str | None = None,
         spec_overrides: dict[str, Any] | None = None,
@@ -124,19 +125,22 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         width: int = 640,
         height: int = 480,
         version: int | None = None,
+        morphology: str | os.PathLike[str] | None = None,
         **task_kwargs: Any,
     ) -> None:
         """Build the env.
 
         Args:
             task: a registered task name (``tbench info``).
-            bars: rods of the prism.
+            bars: rods of the prism (default 3), the family's committed or generated model.
             obs_mode: ``flat`` or ``graph`` (see module docstring).
             render_mode: None or ``rgb_array``.
             spec_overrides: generator spec values to change (``{"prestress": 150}``).
             perturbations: ``[(name, level), ...]`` from the perturbation registry.
             width, height: render size, pixels.
             version: the task version (default: the latest registered, 1 for the built-in tasks).
+            morphology: an MJCF file with its ``.graph.json`` beside it (``tbench generate --out``),
+                instead of ``bars``; its own physics (v0 or v1) comes with it.
             **task_kwargs: the task's own keywords (v1: reward weights, ``alive=False``, ...).
         """
         if obs_mode not in ("flat", "graph"):
@@ -148,7 +152,17 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         self.env_version = ENV_VERSIONS[min(self.version, LATEST_VERSION)]
         self.perturbations = parse_perturbations(perturbations)
         overrides = tuple(sorted((spec_overrides or {}).items()))
-        self.morphology = load_morphology(bars, overrides, self.env_version.physics)
+        if morphology is not None:
+            if overrides:
+                raise ValueError(
+                    "spec_overrides cannot change a morphology file; regenerate it with `tbench generate --set`"
+                )
+            self.morphology = load_morphology_file(morphology)
+            if bars is not None and bars != self.morphology.spec.bars:
+                raise ValueError(f"bars={bars} but morphology {morphology} has {self.morphology.spec.bars} bars")
+        else:
+            self.morphology = load_morphology(3 if bars is None else bars, overrides, self.env_version.physics)
+        bars = self.morphology.spec.bars
         self.robot = Robot(self.morphology, self.env_version.heading_sign)
         self.task.dt = self.robot.control_dt
         self.bars = bars

@@ -63,12 +63,16 @@ def evaluate(
     workers = max((os.cpu_count() or 1) - 1, 0) if workers is None else workers
 
     jobs = []
+    morphologies: list[dict[str, str]] = []  # per cell: the model it runs on (file or generated) and its digest
     for index, cell in enumerate(suite.cells):  # every cell's env must fit its policies before anything runs
         needed = {cell.task} | (suite.tasks() if cell.trajectory else set())
-        probe = TensegrityEnv(task=cell.task, bars=cell.bars, obs_mode=obs_mode, version=cell.version)
+        probe = TensegrityEnv(
+            task=cell.task, bars=cell.bars, obs_mode=obs_mode, version=cell.version, morphology=cell.morphology
+        )
         for task in needed:
             policies[task].bind(probe)
         probe.close()
+        morphologies.append({"source": probe.morphology.source, "sha256": probe.morphology.digest})
         seeds = [episode_seed(seed, index, k) for k in range(cell.episodes)]
         jobs.append(CellJob(cell, seeds, obs_mode, {task: str(policies[task].path) for task in needed}))
 
@@ -87,6 +91,8 @@ def evaluate(
                 "perturbation": cell.perturbation,
                 "level": list(cell.level) if isinstance(cell.level, tuple) else cell.level,
                 "offset_deg": cell.offset_deg,
+                "version": cell.version,
+                "morphology": morphologies[index],
                 "episodes": cell.episodes,
                 "steps": cell.steps,
                 "metrics": aggregate(values, seed + index),

@@ -74,6 +74,7 @@ class Episode:
             obs_mode=self.obs_mode,
             perturbations=self.cell.perturbations(),
             version=self.cell.version,
+            morphology=self.cell.morphology,
         )
 
     def reset(self) -> Any:
@@ -117,6 +118,8 @@ class Episode:
         self.ret += float(reward)
         self.path.append(info["com_xy"])
         self.yaw = info["yaw"]
+        if terminated and "termination" in info and self.waypoints is not None:
+            terminated = False  # composing primitives: the planner, not the tracking task, ends the episode
         if terminated:  # a failure is flagged; a task's own stop (v1: success, standing still) is not
             if "termination" in info:
                 self.stopped = info["termination"]

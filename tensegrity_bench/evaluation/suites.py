@@ -42,6 +42,7 @@ class Cell:
     offset_deg: float | None = None  # tracking waypoint offset; None draws it per episode
     trajectory: str | None = None  # trajectory suite: the waypoint sequence name
     version: int | None = None  # the task version (env tbench/<Task>-v<version>); None: the task's latest
+    morphology: str | None = None  # an MJCF file (``tbench eval --morphology``) instead of the family's N bars
 
     @property
     def key(self) -> str:

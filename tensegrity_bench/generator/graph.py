@@ -1,5 +1,9 @@
 """The robot's graph: end caps as nodes, every rod and cable as two directed edges.
 
+The JSON also carries the full generator ``spec`` the model was built from, so a morphology file
+pair (``prismN.xml`` + ``prismN.graph.json``) is self-describing: an env loads it without the
+family TOML.
+
 Edges come in member order (rods, passive cross cables, active rings), each member as (a -> b)
 followed by (b -> a) with a < b. ``active_edges`` lists, in actuator order, the index of the
 (a -> b) edge of each active cable: the edge the graph actor's head reads for that motor.
@@ -7,6 +11,7 @@ followed by (b -> a) with a < b. ``active_edges`` lists, in actuator order, the 
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -68,6 +73,7 @@ def build_graph(spec: PrismSpec, form: FormFound) -> dict[str, Any]:
         "format": GRAPH_FORMAT,
         "family": "prism",
         "bars": spec.bars,
+        "spec": {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(spec).items()},
         "edge_types": list(EDGE_TYPES),
         "nodes": nodes,
         "edges": edges,

@@ -222,6 +222,20 @@ def load_spec(family: str = "prism", overrides: dict[str, Any] | None = None, ph
     return PrismSpec(**{name: _coerce(name, merged[name]) for name in _FIELDS})
 
 
+def spec_from_dict(raw: dict[str, Any], source: str) -> PrismSpec:
+    """A spec from its JSON form (the ``spec`` of a graph file), every key checked.
+
+    Raises:
+        SpecError: a missing or unknown key, or a value of the wrong type or range.
+    """
+    missing = [name for name in _FIELDS if name not in raw]
+    unknown = [key for key in raw if key not in _FIELDS]
+    if missing or unknown:
+        what = f"lacks {', '.join(missing)}" if missing else f"has unknown keys {', '.join(unknown)}"
+        raise SpecError(f"{source}: its spec {what}")
+    return PrismSpec(**{name: _coerce(name, raw[name]) for name in _FIELDS})
+
+
 def parse_overrides(pairs: list[str]) -> dict[str, str]:
     """Parse ``KEY=VALUE`` strings from the command line."""
     out: dict[str, str] = {}
