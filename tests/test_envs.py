@@ -200,7 +200,7 @@ def test_a_diverged_simulation_terminates_and_is_named() -> None:
     env.close()
 
 
-# v1 constants, written literally from ../shared/FIDELITY.md (not imported from the code under test).
+# v1 constants, written literally from docs/versions.md (not imported from the code under test).
 V1_DT = 0.02  # s per control step
 V1_CTRL = 0.01  # servo-error cost weight
 V1_TRACK_D, V1_TRACK_SIGMA = 3.0, 0.15  # m

@@ -60,6 +60,8 @@ def test_flat_policy_through_the_quick_robustness_suite(tmp_path: Path, monkeypa
     results = json.loads(out.read_text())
     assert results["suite"] == "robustness" and results["suite_version"] == 2 and results["quick"]
     assert results["policy"]["sha256"] == Policy(policy).sha256
+    made = results["provenance"]  # which machine and libraries made it: bit-exact only on the same
+    assert made["machine"]["cpu"] and made["python"] and made["packages"]["mujoco"] and made["packages"]["torch"]
     assert {c["perturbation"] for c in results["cells"]} == set(PERTURBATIONS)
     assert len(results["cells"]) == len(get_suite("robustness").cells)
     for cell in results["cells"]:

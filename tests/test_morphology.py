@@ -144,7 +144,7 @@ def test_committed_morphologies_match_the_generator(bars: int, physics: str) -> 
 
 
 def test_v1_cable_sites_sit_on_the_cap_surface_facing_the_other_end() -> None:
-    """FIDELITY.md row 2: 0.0675 m off the rod axis, 0.668 m from the rod centre."""
+    """docs/versions.md row 2: 0.0675 m off the rod axis, 0.668 m from the rod centre."""
     morph = morphology(3)
     model, data = _load(morph)
     for s in range(model.nsite):

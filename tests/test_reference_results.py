@@ -11,7 +11,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = sorted((ROOT / "results" / "v0").glob("*.json"))
+RESULTS = sorted((ROOT / "results" / "v0").glob("*.json")) + sorted(
+    p for p in (ROOT / "results").glob("*.json") if p.name != "physics_check.json"  # the v1 probes' results
+)
 
 
 def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[str]:
@@ -43,13 +45,15 @@ def test_every_probe_result_exists() -> None:
     assert all(line.startswith(("have:", "not yet:")) for line in lines), done.stdout
 
 
-def test_every_committed_figure_has_its_command() -> None:
-    """baselines/v0/figures.sh draws every PNG in results/v0/figures/ from inputs that are all committed."""
-    done = _script("baselines/v0/figures.sh", tbench="true")  # checks the inputs, draws nothing
+@pytest.mark.parametrize("version", ["v0", "v1"])
+def test_every_committed_figure_has_its_command(version: str) -> None:
+    """baselines/VERSION/figures.sh draws every PNG of its figures folder from inputs that are all committed."""
+    done = _script(f"baselines/{version}/figures.sh", tbench="true")  # checks the inputs, draws nothing
     assert done.returncode == 0, done.stdout + done.stderr
     drawn = {Path(line.split()[1]).name for line in done.stdout.splitlines() if line.startswith("plot:")}
-    committed = {p.name for p in (ROOT / "results" / "v0" / "figures").glob("*.png")}
-    assert committed <= drawn, f"no command in baselines/figures.sh for {sorted(committed - drawn)}"
+    folder = ROOT / "results" / ("v0" if version == "v0" else "") / "figures"
+    committed = {p.name for p in folder.glob("*.png")}
+    assert committed <= drawn, f"no command in baselines/{version}/figures.sh for {sorted(committed - drawn)}"
     assert drawn <= committed, f"figures not committed: {sorted(drawn - committed)}"
 
 

@@ -1,7 +1,7 @@
 """A probe for the budget question, loaded as a tbench plugin: turning with the yaw term in degrees.
 
 A v0 probe (its tasks are registered at version 0, so they run on the v0 physics); it is what
-showed v0's misprinted turning reward (see ../shared/FIDELITY.md row 1). v1 needs no probe.
+showed v0's misprinted turning reward (see docs/versions.md row 1). v1 needs no probe.
 
 Not a benchmark task. The paper's turning reward r = d (psi_t+1 - psi_t) + P(p_t+1) - P(p_t) - c
 is what the ``turn-ccw`` task and every suite use, with psi in radians as the formula reads. At

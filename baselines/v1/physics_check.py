@@ -1,4 +1,4 @@
-"""Does physics v1 behave like the authors' model? Three checks of ../shared/FIDELITY.md, v1 beside v0.
+"""Does physics v1 behave like the authors' model? Three checks of docs/versions.md, v1 beside v0.
 
     .venv/bin/python baselines/v1/physics_check.py [--episodes 20] [--out results/physics_check.json]
 

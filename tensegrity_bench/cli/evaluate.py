@@ -106,13 +106,12 @@ def eval_cmd(
         raise UserError(str(err)) from None
     loaded = {t: loaded_by_path[p] for t, p in paths.items()}
     versions = {c.version for c in chosen.cells} - {None}
-    for task, pol in sorted(loaded.items()):
-        if versions and pol.meta.version not in versions:  # a transfer across versions: allowed, and said
-            typer.echo(
-                f"note: {task} policy {pol.path} was trained on task version {pol.meta.version}; "
-                f"suite {chosen.name} runs version {', '.join(map(str, sorted(versions)))}",
-                err=True,
-            )
+    notes = [  # a policy scored across task versions: allowed (a transfer), and said after the run
+        f"note: {task} policy {pol.path} was trained on task version {pol.meta.version}; "
+        f"suite {chosen.name} runs version {', '.join(map(str, sorted(versions)))}"
+        for task, pol in sorted(loaded.items())
+        if versions and pol.meta.version not in versions
+    ]
     name = (policy or next(iter(paths.values()))).stem
     out = out or Path("results") / f"{chosen.name}-{name}{'-quick' if quick else ''}.json"
     if out.is_dir():
@@ -138,6 +137,8 @@ def eval_cmd(
     write_results(results, out)
     _print_table(console, results)
     console.print(f"wrote {out}")
+    for note in notes:
+        typer.echo(note, err=True)
 
 
 def _print_table(console: Console, results: dict) -> None:

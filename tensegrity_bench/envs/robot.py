@@ -10,7 +10,7 @@ earlier, at no extra cost.
 
 Motors with a torque-speed limit (v1 models: actuator ``user`` = no-load speed v0 in m/s, force
 floor in N) pull at most ``Fmax * (1 + v / v0)`` while reeling in at speed -v, never less than the
-floor, and the full ``Fmax`` at rest or paying out (FIDELITY.md row 3). MuJoCo has no native
+floor, and the full ``Fmax`` at rest or paying out (docs/versions.md row 3). MuJoCo has no native
 velocity-dependent force range (``forcerange`` is a constant clamp, and a clamp of a clamp is not a
 sum of affine actuator terms), so before every physics step the robot sets the lower force limit
 from the actuator velocities of the current state: the authors' per-substep update, on the state
@@ -41,7 +41,7 @@ class TorqueSpeedLimit:
     """The motors' torque-speed limit of a model (actuator ``user`` = no-load speed, force floor).
 
     The lower force limit of each actuator is max(-Fmax, min(-floor, -Fmax (1 + v / v0))), v its
-    length rate: the authors' per-substep update (FIDELITY.md row 3), applied here before every
+    length rate: the authors' per-substep update (docs/versions.md row 3), applied here before every
     physics step from the velocities of the state that step integrates from.
     """
 

@@ -7,7 +7,7 @@ v0 rewards, as the paper prints them (Sec. IV-C, lambda_1 = lambda_2 = lambda_tu
 * turning (d = +1 CCW, -1 CW): P = -lambda_turn |p - p0|^2, r = d (psi_t+1 - psi_t) + P(p_t+1) - P(p_t) - c;
 * control cost c = lambda_c sum_i (a_i - l0_i)^2, a_i the commanded length, l0_i the nominal one.
 
-v1 rewards (the default), as the authors' released code computes them (``../shared/FIDELITY.md``):
+v1 rewards (the default), as the authors' released code computes them (``docs/versions.md``):
 :mod:`tensegrity_bench.envs.tasks_v1`.
 
 A task is registered with :func:`register_task` (name and version) so user packages can add their own.

@@ -1,8 +1,8 @@
-"""Tasks v1: the three primitives as the authors' released code rewards them (``../shared/FIDELITY.md``).
+"""Tasks v1: the three primitives as the authors' released code rewards them (``docs/versions.md``).
 
 Common to every v1 task: the control cost is the servo error,
 c = w_c * sum_i (u_i - L_i)^2 with u_i the commanded and L_i the actual active cable length after
-the step (FIDELITY row 7); the reset holds random commands for 1 s (the env's part, row 9).
+the step (docs/versions.md row 7); the reset holds random commands for 1 s (the env's part, row 9).
 
 * Tracking-v1 (row 8): the waypoint lies ``target_distance`` = 3 m away at an offset drawn from
   U(-30 deg, +30 deg) off the initial heading. With d_a the progress along the start-target line,
@@ -28,17 +28,17 @@ import numpy as np
 
 from tensegrity_bench.envs.tasks import Tracking, Turning, register_task
 
-CTRL_WEIGHT = 0.01  # 1/m^2, servo-error control cost weight (authors' code, FIDELITY row 7)
+CTRL_WEIGHT = 0.01  # 1/m^2, servo-error control cost weight (authors' code, docs/versions.md row 7)
 TRACK_SCALE = 2.0 / 3.0  # overall factor of the tracking potential, (200 / 150) / 2 (authors' code)
 TRACK_DITCH = 150.0  # weight of the along-line ("ditch") term (authors' code)
 TRACK_DISTANCE_WEIGHT = 50.0  # 1/m, weight of the distance-to-target term (authors' code: 1.0 / dt)
 TRACK_SIGMA = 0.15  # m, lateral width of the ditch (authors' code)
-TRACK_TARGET_DISTANCE = 3.0  # m, waypoint distance (authors' code, FIDELITY row 8)
+TRACK_TARGET_DISTANCE = 3.0  # m, waypoint distance (authors' code, docs/versions.md row 8)
 TRACK_MAX_OFFSET_DEG = 30.0  # deg, waypoint offset bound (authors' code)
 TRACK_SUCCESS_RADIUS = 0.05  # m, reaching the waypoint this close ends the episode (authors' code)
 TURN_DRIFT_WEIGHT = 50.0  # 1/m^2, drift potential weight (authors' code: 1.0 / dt)
-TURN_DEAD_ZONE = 0.5  # m, drift within this radius is free (authors' code, FIDELITY row 5)
-TURN_ALIVE_BONUS = 0.1  # per step (authors' code, FIDELITY row 6)
+TURN_DEAD_ZONE = 0.5  # m, drift within this radius is free (authors' code, docs/versions.md row 5)
+TURN_ALIVE_BONUS = 0.1  # per step (authors' code, docs/versions.md row 6)
 TURN_STOP_SPEED = 0.1  # m/s and rad/s: every joint velocity component at most this = standing still
 
 

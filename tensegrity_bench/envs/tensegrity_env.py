@@ -1,7 +1,7 @@
 """TensegrityEnv: a Gymnasium env for one task on one generated morphology.
 
 Version history:
-    v1 (default): the robot and the rewards of the authors' released code (``../shared/FIDELITY.md``):
+    v1 (default): the robot and the rewards of the authors' released code (``docs/versions.md``):
         physics v1 (cables on cap-surface sites, command low-pass tau = 1 s, the motors'
         torque-speed limit, 135 N prestress, 100 N*s/m passive damping); the authors' heading
         (v0's + pi, so "forward" is their rolling side); reset holds commands drawn from
@@ -68,7 +68,7 @@ class EnvVersion:
 
 ENV_VERSIONS = {
     0: EnvVersion("v0", 1.0, RESET_SETTLE_STEPS, 0.0),
-    1: EnvVersion("v1", -1.0, 50, 0.2),  # 1 s of clip(N(nominal, 0.2 m)) (authors' code, FIDELITY row 9)
+    1: EnvVersion("v1", -1.0, 50, 0.2),  # 1 s of clip(N(nominal, 0.2 m)) (authors' code, docs/versions.md row 9)
 }
 LATEST_VERSION = max(ENV_VERSIONS)
 

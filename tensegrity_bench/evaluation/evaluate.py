@@ -16,6 +16,7 @@ from tensegrity_bench.evaluation.results import RESULTS_FORMAT
 from tensegrity_bench.evaluation.runner import CellJob, Runner, episode_seed
 from tensegrity_bench.evaluation.suites import Suite
 from tensegrity_bench.policy import Policy, PolicyError
+from tensegrity_bench.provenance import provenance
 
 
 @contextlib.contextmanager
@@ -119,6 +120,7 @@ def evaluate(
         "seed": seed,
         "tbench_version": __version__,
         "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        "provenance": provenance(),
         "policy": _policy_record(main),
         "primitives": {task: _policy_record(p) for task, p in sorted(policies.items()) if task in suite.tasks()},
         "cells": cells,

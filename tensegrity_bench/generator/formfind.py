@@ -168,7 +168,7 @@ def cable_site(spec: PrismSpec, nodes: np.ndarray, cap: int, other: int) -> np.n
 
     The site lies on the circle of radius ``cable_site_offset`` about the rod axis,
     ``cable_site_inset`` in from the cap centre, at the point of that circle facing the cable's
-    other end (FIDELITY.md row 2: the authors' sites sit 0.0675 m off the axis, 0.668 m from the
+    other end (docs/versions.md row 2: the authors' sites sit 0.0675 m off the axis, 0.668 m from the
     rod centre). With both values 0 it is the cap centre. The rule only uses the pose, so it works
     for every N and both cable types, and it commutes with any rigid motion of ``nodes``.
     """

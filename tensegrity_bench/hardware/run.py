@@ -28,6 +28,7 @@ from tensegrity_bench.hardware.env import HardwareEnv, open_log
 from tensegrity_bench.hardware.mocap import CsvMocap, MocapSource, UdpMocap
 from tensegrity_bench.morphology import load_morphology
 from tensegrity_bench.policy import Policy
+from tensegrity_bench.provenance import provenance
 
 
 def _first_line(err: Exception) -> str:
@@ -170,6 +171,7 @@ def _results(
         "hardware": True, "twin": twin,
         "quick": False, "seed": 0, "tbench_version": __version__,
         "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        "provenance": provenance(),
         "policy": {"path": str(policy.path), "sha256": policy.sha256, "metadata": policy.meta.__dict__},
         "timing": {"steps": steps, "jitter_ms_p50": float(np.percentile(late, 50)),
                    "jitter_ms_p95": float(np.percentile(late, 95)), "jitter_ms_max": float(late.max()),
