@@ -260,3 +260,25 @@ def test_eval_on_a_users_morphology_file_names_its_digest(tmp_path: Path, monkey
         monkeypatch,
     )
     assert bad != 0 and not (tmp_path / "results").exists()
+
+
+def test_reproduce_reruns_a_results_file_and_refuses_another_policy(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    policy = write(tmp_path / "flat.pt", FlatPolicy())
+    out = tmp_path / "r.json"
+    args = ["eval", str(policy), "--suite", "nominal", "--task", "turn-ccw", "--quick", "--out", str(out)]
+    assert run_cli(args, monkeypatch) == 0
+    from tensegrity_bench.evaluation.reproduce import reproduce
+
+    report = reproduce(out, workers=0)
+    assert report.same_machine and report.identical and all(c.inside for c in report.checks)
+    assert {c.metric for c in report.checks} == {"yaw_rate_deg_s", "com_drift", "return"}
+    report_path = tmp_path / "report.json"
+    capsys.readouterr()
+    assert run_cli(["reproduce", str(out), "--workers", "0", "--out", str(report_path)], monkeypatch) == 0
+    assert "3 of 3 cell metrics inside" in capsys.readouterr().out and json.loads(report_path.read_text())["identical"]
+    write(tmp_path / "flat.pt", FlatPolicy(scale=0.5))  # the file the results name is not that policy any more
+    assert run_cli(["reproduce", str(out)], monkeypatch) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "SHA-256 differs" in err and err.count("\n") == 1

@@ -12,7 +12,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = sorted((ROOT / "results" / "v0").glob("*.json")) + sorted(
-    p for p in (ROOT / "results").glob("*.json") if p.name != "physics_check.json"  # the v1 probes' results
+    p
+    for p in (ROOT / "results").glob("*.json")
+    if p.name != "physics_check.json"  # the v1 probes' results
 )
 
 

@@ -15,6 +15,7 @@ from tensegrity_bench.cli.generate import generate
 from tensegrity_bench.cli.hw import app as hw_app
 from tensegrity_bench.cli.plot import app as plot_app
 from tensegrity_bench.cli.render import rollout, view
+from tensegrity_bench.cli.reproduce import reproduce_cmd
 from tensegrity_bench.cli.sweep import sweep_cmd
 from tensegrity_bench.cli.train import train
 
@@ -33,6 +34,7 @@ app.command(name="view")(view)
 app.command(name="rollout")(rollout)
 app.command(name="eval")(eval_cmd)
 app.command(name="info")(info)
+app.command(name="reproduce")(reproduce_cmd)
 app.command(name="train")(train)
 app.command(name="sweep")(sweep_cmd)
 app.command(name="submit")(submit_cmd)

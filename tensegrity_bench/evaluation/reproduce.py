@@ -1,0 +1,133 @@
+"""Re-run a results file and say, cell by cell, whether the new numbers agree with the committed ones.
+
+Results reproduce *statistically* across machines: the physics is exact, but a policy's forward
+pass rounds differently on another CPU's matmul kernels, and the dynamics are chaotic, so episodes
+part after a while. They reproduce *bit for bit* only on the same machine and library versions
+(the file's ``provenance``). For every cell and metric the check reports whether the new mean lies
+inside the committed 95 % interval and Welch's two-sample t-test on the per-episode values (a small
+p says the two runs differ by more than episode noise), and whether every episode came out equal.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from tensegrity_bench.evaluation.evaluate import evaluate
+from tensegrity_bench.evaluation.results import ResultsError, read_results
+from tensegrity_bench.evaluation.suites import get_suite, quick, suite_of
+from tensegrity_bench.policy import Policy, PolicyError
+from tensegrity_bench.provenance import provenance
+
+NOT_METRICS = {"seed", "steps", "path", "waypoints"}  # per-episode keys that are not scores
+
+
+@dataclass(frozen=True)
+class MetricCheck:
+    """One cell's metric: committed against re-run."""
+
+    cell: str
+    metric: str
+    committed_mean: float
+    ci_low: float
+    ci_high: float
+    new_mean: float
+    p_value: float | None  # Welch's t-test on the episodes; None when neither run has any spread
+    identical: bool  # every episode's value equal, bit for bit
+
+    @property
+    def inside(self) -> bool:
+        """The new mean lies inside the committed 95 % interval."""
+        return self.ci_low <= self.new_mean <= self.ci_high
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    """Every metric check of one results file, and whether bit-identity could be expected."""
+
+    path: str
+    checks: tuple[MetricCheck, ...]
+    same_machine: bool  # the same CPU model, ISA flags and library versions as the committed run
+    committed_provenance: dict[str, Any] | None
+    new_results: dict[str, Any]
+
+    @property
+    def identical(self) -> bool:
+        return all(c.identical for c in self.checks)
+
+
+def _same_machine(old: dict[str, Any] | None, new: dict[str, Any]) -> bool:
+    if old is None:  # files made before provenance was recorded
+        return False
+    keys = ("machine", "packages", "python")
+    return all(old.get(k) == new.get(k) for k in keys)
+
+
+def _welch(a: np.ndarray, b: np.ndarray) -> float | None:
+    if len(a) < 2 or len(b) < 2 or (np.ptp(a) == 0 and np.ptp(b) == 0):
+        return None
+    p = float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+    return p if math.isfinite(p) else None
+
+
+def reproduce(path: Path, workers: int | None = None) -> Reproduction:
+    """Re-run ``path``'s suite cells with its policy files and seed, and compare.
+
+    Raises:
+        ResultsError: the file cannot be re-run (unknown suite, a cell the suite lacks, no per-episode values).
+        PolicyError: a policy file is missing or is not the one the file names (SHA-256).
+    """
+    results = read_results(path)
+    try:
+        suite = get_suite(suite_of(results))
+    except (ValueError, KeyError) as err:
+        raise ResultsError(f"{path}: {err}") from None
+    if results.get("hardware"):
+        raise ResultsError(f"{path} is a hardware trial; re-run it on the robot with `tbench hw eval`")
+    if results.get("quick"):
+        suite = quick(suite)
+    by_key = {c.key: c for c in suite.cells}
+    cells = []
+    for recorded in results["cells"]:  # in the file's order: episode seeds follow the cell's index
+        if recorded.get("key") not in by_key or not recorded.get("per_episode"):
+            raise ResultsError(f"{path}: cell {recorded.get('key')!r} is not one of suite {suite.name!r} with episodes")
+        cell = replace(by_key[recorded["key"]], episodes=recorded["episodes"], steps=recorded["steps"])
+        source = (recorded.get("morphology") or {}).get("source", "")
+        if source and not source.startswith(("morphologies/", "generated")):  # a user's file (--morphology)
+            cell = replace(cell, morphology=source)
+        cells.append(cell)
+    policies: dict[str, Policy] = {}
+    for task, entry in results.get("primitives", {}).items():
+        policy = Policy(entry["path"])
+        if policy.sha256 != entry["sha256"]:
+            raise PolicyError(f"{entry['path']} is not the policy {path} was made with (SHA-256 differs)")
+        policies[task] = policy
+    chosen = replace(suite, cells=tuple(cells))
+    new = evaluate(chosen, policies, seed=results["seed"], workers=workers, quick=bool(results.get("quick")))
+    checks = []
+    for old_cell, new_cell in zip(results["cells"], new["cells"], strict=True):
+        old_eps, new_eps = old_cell["per_episode"], new_cell["per_episode"]
+        for metric, summary in old_cell["metrics"].items():
+            if metric not in old_eps[0] or metric in NOT_METRICS:
+                continue
+            a = np.array([e[metric] for e in old_eps], dtype=float)
+            b = np.array([e[metric] for e in new_eps], dtype=float)
+            checks.append(
+                MetricCheck(
+                    old_cell["key"],
+                    metric,
+                    summary["mean"],
+                    summary["ci_low"],
+                    summary["ci_high"],
+                    new_cell["metrics"][metric]["mean"],
+                    _welch(a, b),
+                    bool(np.array_equal(a, b)),
+                )
+            )
+    old_prov = results.get("provenance")
+    return Reproduction(str(path), tuple(checks), _same_machine(old_prov, provenance()), old_prov, new)
