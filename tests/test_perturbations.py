@@ -121,3 +121,44 @@ def test_user_registered_family_and_bad_levels() -> None:
         make_perturbation("stiffness", -1.0)
     with pytest.raises(ValueError, match="already registered"):
         register_perturbation("slope", levels=(0,), unit="deg")(Perturbation)
+
+
+def test_a_users_model_edits_are_undone_at_the_next_reset() -> None:
+    """Friction, masses and a cable's stiffness edited by a plugin perturbation leave no trace."""
+    import mujoco
+
+    from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
+    from tensegrity_bench.perturbations import PERTURBATIONS, Perturbation, register_perturbation
+
+    name = "test-heavy-and-slippery"
+    if name not in PERTURBATIONS:
+
+        @register_perturbation(name, levels=(1,), unit="-")
+        class HeavySlippery(Perturbation):
+            """Edits the model on the first episode only."""
+
+            def __init__(self, level: object) -> None:
+                self.episodes = 0
+
+            def reset(self, env: TensegrityEnv, rng: np.random.Generator) -> None:
+                self.episodes += 1
+                if self.episodes == 1:
+                    model = env.robot.model
+                    model.geom_friction[:, 0] = 0.2
+                    model.body_mass[1:] *= 3.0
+                    model.tendon_stiffness[0] = 50.0
+                    model.opt.timestep = 0.0011
+                    mujoco.mj_setConst(model, env.robot.data)
+
+    edited, clean = TensegrityEnv(task="turn-ccw", perturbations=[(name, 1)]), TensegrityEnv(task="turn-ccw")
+    actions = np.random.default_rng(0).uniform(-1, 1, (40, 6)).astype(np.float32)
+    edited.reset(seed=5)
+    for a in actions:
+        edited.step(a)
+    assert edited.robot.model.opt.timestep == 0.0011
+    for env in (edited, clean):
+        env.reset(seed=6)
+        for a in actions:
+            env.step(a)
+    assert np.array_equal(edited.robot.data.qpos, clean.robot.data.qpos)
+    assert np.array_equal(edited.robot.data.qvel, clean.robot.data.qvel)

@@ -113,8 +113,18 @@ class Robot:
         self.length_min, self.length_max = self.model.actuator_ctrlrange[:, 0], self.model.actuator_ctrlrange[:, 1]
         self._half_span = 0.5 * (self.length_max - self.length_min)
         self._mid = self.length_min + self._half_span
-        self.nominal_tendon_stiffness = self.model.tendon_stiffness.copy()  # N/m, perturbations restore it
+        self.nominal_tendon_stiffness = self.model.tendon_stiffness.copy()  # N/m, perturbations scale it
         self.nominal_gravity = self.model.opt.gravity.copy()
+        # Every field a perturbation (or a user) may edit, live view beside its pristine value: a
+        # reset puts all of them back, whatever was edited (0.7 ms at 3 bars beside a 20 ms v1 reset).
+        pristine = copy.copy(self.model)
+        self._model_fields = [
+            (getattr(self.model, name), getattr(pristine, name))
+            for name in dir(self.model)
+            if not name.startswith("_") and isinstance(getattr(self.model, name), np.ndarray)
+        ]
+        self._model_fields = [(live, ref) for live, ref in self._model_fields if live.size and live.flags.writeable]
+        self._pristine_opt = pristine.opt
         self.heading_sign = heading_sign  # +1: v0's heading; -1: the authors' (v1), v0's + pi
         self._speed_limit = TorqueSpeedLimit.of(self.model)
         self._warnings = self.data.warning.number  # live view of MuJoCo's warning counters
@@ -198,9 +208,18 @@ class Robot:
 
     # --- reset -------------------------------------------------------------------------------
     def restore_model(self) -> None:
-        """Undo every model edit a perturbation can make."""
-        self.model.tendon_stiffness[:] = self.nominal_tendon_stiffness
-        self.model.opt.gravity[:] = self.nominal_gravity
+        """Undo every model edit since the robot was built: every array field and every option."""
+        for live, pristine in self._model_fields:
+            live[...] = pristine
+        opt, ref = self.model.opt, self._pristine_opt
+        for name in dir(ref):
+            if name.startswith("_"):
+                continue
+            value = getattr(ref, name)
+            if isinstance(value, np.ndarray):
+                getattr(opt, name)[...] = value
+            elif isinstance(value, (int, float)):
+                setattr(opt, name, value)
 
     def reset(self, rng: np.random.Generator, settle_steps: int, settle_lengths: np.ndarray | None = None) -> None:
         """A random settled resting face at a random heading, CoM over the origin, at rest.

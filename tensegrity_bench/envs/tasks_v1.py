@@ -42,14 +42,18 @@ TURN_ALIVE_BONUS = 0.1  # per step (authors' code, docs/versions.md row 6)
 TURN_STOP_SPEED = 0.1  # m/s and rad/s: every joint velocity component at most this = standing still
 
 
-def servo_error_cost(command: np.ndarray, active_length: np.ndarray, weight: float) -> float:
-    """weight * sum_i (u_i - L_i)^2, commanded minus actual active length (m)."""
-    diff = command - active_length
-    return weight * float(np.dot(diff, diff))
+class _ServoErrorCost:
+    """Every v1 task's control cost: ctrl_weight * sum_i (u_i - L_i)^2, commanded minus actual length (m)."""
+
+    ctrl_weight: float = CTRL_WEIGHT
+
+    def control_cost(self, command: np.ndarray, active_length: np.ndarray, nominal: np.ndarray) -> float:
+        diff = command - active_length
+        return self.ctrl_weight * float(np.dot(diff, diff))
 
 
 @register_task("tracking", version=1)
-class TrackingV1(Tracking):
+class TrackingV1(_ServoErrorCost, Tracking):
     """Roll to a waypoint 3 m away at an offset within +-30 deg of the initial heading (see module docstring)."""
 
     name = "tracking"
@@ -93,15 +97,12 @@ class TrackingV1(Tracking):
         to_target = math.hypot(px - self._target[0], py - self._target[1])
         return self.scale * (self.ditch_weight * ditch - self.distance_weight * to_target)
 
-    def control_cost(self, command: np.ndarray, active_length: np.ndarray, nominal: np.ndarray) -> float:
-        return servo_error_cost(command, active_length, self.ctrl_weight)
-
     def termination(self, com_xy: np.ndarray, qvel: np.ndarray) -> str | None:
         dist = math.hypot(float(com_xy[0]) - self._target[0], float(com_xy[1]) - self._target[1])
         return "success" if dist < self.success_radius else None
 
 
-class TurningV1(Turning):
+class TurningV1(_ServoErrorCost, Turning):
     """Turn in place at a yaw rate in the asked direction, free to drift within 0.5 m (see module docstring)."""
 
     direction: float = 1.0
@@ -127,9 +128,6 @@ class TurningV1(Turning):
     def reward_task(self, com_before: np.ndarray, com_after: np.ndarray, yaw_before: float, yaw_after: float) -> float:
         rate = self.direction * (yaw_after - yaw_before) / self.dt
         return rate + self.potential(com_after) - self.potential(com_before)
-
-    def control_cost(self, command: np.ndarray, active_length: np.ndarray, nominal: np.ndarray) -> float:
-        return servo_error_cost(command, active_length, self.ctrl_weight)
 
     def reward_alive(self) -> float:
         return self.alive_bonus if self.alive else 0.0
