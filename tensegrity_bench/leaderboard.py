@@ -99,6 +99,45 @@ def _submission_sha(results: dict[str, Any]) -> str:
     return shas[0] if len(shas) == 1 else "+".join(shas)
 
 
+def _close(a: float, b: float, tol: float) -> bool:
+    return abs(a - b) <= tol * (1.0 + abs(a))
+
+
+def verified_metrics(cell: dict[str, Any], index: int, seed: int, source: str) -> dict[str, dict[str, float]]:
+    """The cell's summary recomputed from its per-episode values, refused where the file's disagrees.
+
+    Every mean must equal the recomputed one (to 1e-9) and every interval the recomputed bootstrap
+    (same seed, to 1e-6): a hand-edited summary is refused. Then each flagged episode (a non-finite
+    action, a simulation failure) counts as a failure in the cell's score metric: no credit above 0.
+    """
+    from tensegrity_bench.evaluation.metrics import SOURCE, aggregate
+
+    episodes = cell.get("per_episode")
+    if not episodes:
+        raise LeaderboardError(f"{source}: cell {cell.get('key')!r} has no per-episode values to check it by")
+    names = [m for m in cell.get("metrics", {}) if SOURCE.get(m, m) in episodes[0]]
+    values = {SOURCE.get(m, m): [float(e[SOURCE.get(m, m)]) for e in episodes] for m in names}
+    again = aggregate(values, seed + index)
+    for metric in names:
+        stated, got = cell["metrics"][metric], again[metric]
+        if not all(isinstance(stated.get(k), (int, float)) and math.isfinite(stated[k]) for k in got):
+            raise LeaderboardError(f"{source}: cell {cell['key']!r} metric {metric!r} is not finite")
+        ok = _close(stated["mean"], got["mean"], 1e-9) and all(
+            _close(stated[k], got[k], 1e-6) for k in ("ci_low", "ci_high")
+        )
+        if not ok:
+            raise LeaderboardError(
+                f"{source}: cell {cell['key']!r} {metric} summary {stated['mean']!r} disagrees with its "
+                f"episodes ({got['mean']!r}); results are recomputed from the per-episode values"
+            )
+    flagged = {f["seed"] for f in cell.get("flagged", [])}
+    score, _ = SCORE.get(cell.get("task", ""), ("return", 1.0))
+    if flagged and score in values:
+        failed = [min(v, 0.0) if e["seed"] in flagged else v for v, e in zip(values[score], episodes, strict=True)]
+        again[score] = aggregate({score: failed}, seed + index)[score]
+    return again
+
+
 def rows_for(
     results: dict[str, Any], suite: Suite, name: str, train_steps: int | None, seed: int | None, source: str
 ) -> list[dict[str, str]]:
@@ -124,13 +163,17 @@ def rows_for(
     algo = str(results["policy"].get("metadata", {}).get("algo", "unknown"))
     date = dt.date.today().isoformat()
     rows = []
+    index_of = {c.get("key"): k for k, c in enumerate(results["cells"])}
     for key, cell in expected.items():
         got = by_key[key]
         if got.get("episodes") != cell.episodes:
             raise LeaderboardError(
                 f"{source}: cell {key!r} has {got.get('episodes')} episodes, the suite {cell.episodes}"
             )
-        for metric, m in sorted(got.get("metrics", {}).items()):
+        summary = got.get("metrics", {})
+        if not results.get("hardware"):  # a hardware trial is one episode: nothing to recompute
+            summary = verified_metrics(got, index_of[key], int(results.get("seed", 0)), source)
+        for metric, m in sorted(summary.items()):
             values = [m.get(k) for k in ("mean", "ci_low", "ci_high")]
             if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
                 raise LeaderboardError(f"{source}: cell {key!r} metric {metric!r} is not finite")
@@ -199,6 +242,9 @@ def submit(results_path: Path, root: Path, name: str, train_steps: int | None = 
             raise LeaderboardError(f"this policy ({new_rows[0]['policy_sha256'][:12]}...) is already on {path.name}")
         if any(r["submission"] == name for r in rows):
             raise LeaderboardError(f"a submission named {name!r} is already on {path.name}; choose another --name")
+        algo = new_rows[0]["algo"]
+        if seed is not None and any(r["algo"] == algo and r["seed"] == str(seed) for r in rows):
+            raise LeaderboardError(f"{algo} seed {seed} is already on {path.name}: one row set per (algo, seed)")
         _write(path, rows + new_rows)
     return path
 

@@ -18,14 +18,17 @@ from .test_cli import run_cli
 
 
 def fake_results(suite_name: str, sha: str, algo: str = "g-sac-2", score: float = 0.5) -> dict:
-    """A results file shaped exactly as `tbench eval` writes it (metrics made up)."""
+    """A results file shaped exactly as `tbench eval` writes it (episodes made up, summaries computed)."""
+    from tensegrity_bench.evaluation.metrics import aggregate
+
     suite = get_suite(suite_name)
     cells = []
-    for cell in suite.cells:
-        metrics = {
-            name: {"mean": score, "ci_low": score - 0.1, "ci_high": score + 0.1}
-            for name in ("approach", "yaw_rate_deg_s", "waypoints_reached", "return")
-        }
+    for index, cell in enumerate(suite.cells):
+        spread = np.linspace(-0.1, 0.1, cell.episodes)
+        names = ("approach", "yaw_rate_deg_s", "waypoints_reached", "return")
+        values = {name: (score + spread).tolist() for name in names}
+        metrics = aggregate(values, 0 + index)  # seed 0, as the file says
+        per_episode = [{"seed": k, "steps": 500, **{n: values[n][k] for n in names}} for k in range(cell.episodes)]
         cells.append(
             {
                 "key": cell.key,
@@ -35,6 +38,8 @@ def fake_results(suite_name: str, sha: str, algo: str = "g-sac-2", score: float 
                 "level": cell.level,
                 "episodes": cell.episodes,
                 "metrics": metrics,
+                "flagged": [],
+                "per_episode": per_episode,
             }
         )
     meta = {"format": 1, "obs_mode": "graph", "task": "tracking", "bars": 3, "algo": algo, "name": sha}
@@ -43,6 +48,7 @@ def fake_results(suite_name: str, sha: str, algo: str = "g-sac-2", score: float 
         "suite": suite.name,
         "suite_version": suite.version,
         "quick": False,
+        "seed": 0,
         "policy": {"path": f"{sha}.pt", "sha256": sha, "metadata": meta},
         "cells": cells,
     }
@@ -167,3 +173,32 @@ def test_ranking_normalises_per_cell_and_orders_algos(tmp_path: Path, monkeypatc
     assert submit([str(res), "--name", "td3-0", "--root", str(root)], monkeypatch, capsys)[0] == 0
     assert run_cli(["leaderboard", "nominal", "--root", str(root)], monkeypatch) == 0
     assert "n/a (1 seed)" in capsys.readouterr().out  # over seeds, one seed has no interval
+
+
+def test_forged_summaries_and_failed_episodes_and_repeated_seeds(tmp_path: Path, monkeypatch, capsys) -> None:
+    root = tmp_path / "boards"
+    forged = fake_results("nominal", "f01")
+    forged["cells"][0]["metrics"]["approach"]["mean"] = 1e9  # outside its own interval and its episodes
+    code, err = submit(
+        [str(write(tmp_path, "forged.json", forged)), "--name", "x", "--root", str(root)], monkeypatch, capsys
+    )
+    assert code == 2 and "disagrees with its episodes" in err and not root.exists()
+    wide = fake_results("nominal", "f02")
+    wide["cells"][2]["metrics"]["approach"]["ci_high"] += 0.5  # a made-up interval
+    code, err = submit(
+        [str(write(tmp_path, "wide.json", wide)), "--name", "x", "--root", str(root)], monkeypatch, capsys
+    )
+    assert code == 2 and "disagrees with its episodes" in err
+    # A flagged episode (a NaN action) scores as a failure: no credit above 0 in the cell's score.
+    failing = fake_results("nominal", "f03", score=0.5)
+    failing["cells"][0]["flagged"] = [{"seed": k, "flags": ["non-finite action at step 3"]} for k in range(20)]
+    args = [str(write(tmp_path, "failing.json", failing)), "--name", "nan", "--seed", "0", "--root", str(root)]
+    assert submit(args, monkeypatch, capsys)[0] == 0
+    rows = read_board(board_path(root, "nominal"))
+    approach = [r for r in rows if r["metric"] == "approach@-30deg"]
+    assert float(approach[0]["mean"]) == 0.0  # every episode failed: none of its progress counts
+    again = fake_results("nominal", "f04")
+    args = [str(write(tmp_path, "again.json", again)), "--name", "nan-2", "--seed", "0", "--root", str(root)]
+    code, err = submit(args, monkeypatch, capsys)
+    assert code == 2 and "g-sac-2 seed 0 is already on" in err
+    assert read_board(board_path(root, "nominal")) == rows
