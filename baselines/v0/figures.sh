@@ -10,14 +10,8 @@ TBENCH=${TBENCH:-.venv/bin/tbench}
 FIGURES=${FIGURES:-results/v0/figures}
 runs=baselines/v0/runs
 
-plot() {  # plot NAME.png KIND INPUT...: skip a figure whose inputs are not all there
-  local out=$FIGURES/$1 kind=$2; shift 2
-  local input
-  for input in "$@"; do
-    if [ ! -e "$input" ]; then echo "not yet:   $out ($input)"; return 0; fi
-  done
-  echo "plot:      $out"; "$TBENCH" plot "$kind" "$@" --out "$out" > /dev/null
-}
+# shellcheck source=../plot.sh
+source baselines/plot.sh
 
 # Paper Fig. 4: every reference algo on the three primitives under the paper's rewards, seeds 0-2.
 plot learning_curves.png curves $runs/{g-sac-2,m-sac,td3,ppo}-{tracking,turn-ccw,turn-cw}-3bar-s?

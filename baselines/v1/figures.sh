@@ -9,14 +9,8 @@ TBENCH=${TBENCH:-.venv/bin/tbench}
 FIGURES=${FIGURES:-results/figures}
 runs=baselines/v1/runs
 
-plot() {  # plot NAME.png KIND INPUT...: skip a figure whose inputs are not all there
-  local out=$FIGURES/$1 kind=$2; shift 2
-  local input
-  for input in "$@"; do
-    if [ ! -e "$input" ]; then echo "not yet:   $out ($input)"; return 0; fi
-  done
-  echo "plot:      $out"; "$TBENCH" plot "$kind" "$@" --out "$out" > /dev/null
-}
+# shellcheck source=../plot.sh
+source baselines/plot.sh
 
 # The v1 learnability probes (100k steps, seed 0): turning curves of M-SAC and G-SAC-2, and G-SAC-2
 # without the alive bonus and stop.

@@ -1,0 +1,10 @@
+# Sourced by baselines/v*/figures.sh: `plot NAME.png KIND INPUT...` draws $FIGURES/NAME.png with
+# `tbench plot KIND INPUT...`, or says "not yet" when an input has not landed.
+plot() {
+  local out=$FIGURES/$1 kind=$2; shift 2
+  local input
+  for input in "$@"; do
+    if [ ! -e "$input" ]; then echo "not yet:   $out ($input)"; return 0; fi
+  done
+  echo "plot:      $out"; "$TBENCH" plot "$kind" "$@" --out "$out" > /dev/null
+}
