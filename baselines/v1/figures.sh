@@ -14,5 +14,6 @@ source baselines/plot.sh
 
 # The v1 learnability probes (100k steps, seed 0): turning curves of M-SAC and G-SAC-2, and G-SAC-2
 # without the alive bonus and stop.
-plot probes_turn_ccw.png curves $runs/{m-sac,g-sac-2}-turn-ccw-3bar-s0 $runs/g-sac-2-turn-ccw-noalive-3bar-s0
+plot probes_turn_ccw.png curves $runs/{m-sac,g-sac-2}-turn-ccw-3bar-s0
 plot probes_turn_cw.png curves $runs/{m-sac,g-sac-2}-turn-cw-3bar-s0
+plot probes_turn_ccw_noalive.png curves $runs/g-sac-2-turn-ccw-noalive-3bar-s0
