@@ -14,7 +14,7 @@ floor, and the full ``Fmax`` at rest or paying out (docs/versions.md row 3). MuJ
 velocity-dependent force range (``forcerange`` is a constant clamp, and a clamp of a clamp is not a
 sum of affine actuator terms), so before every physics step the robot sets the lower force limit
 from the actuator velocities of the current state: the authors' per-substep update, on the state
-that step integrates from, at one numpy expression per substep.
+that step integrates from, four numpy ufuncs per substep.
 """
 
 from __future__ import annotations
@@ -118,12 +118,11 @@ class Robot:
         # Every field a perturbation (or a user) may edit, live view beside its pristine value: a
         # reset puts all of them back, whatever was edited (0.7 ms at 3 bars beside a 20 ms v1 reset).
         pristine = copy.copy(self.model)
-        self._model_fields = [
-            (getattr(self.model, name), getattr(pristine, name))
-            for name in dir(self.model)
-            if not name.startswith("_") and isinstance(getattr(self.model, name), np.ndarray)
-        ]
-        self._model_fields = [(live, ref) for live, ref in self._model_fields if live.size and live.flags.writeable]
+        self._model_fields: list[tuple[np.ndarray, np.ndarray]] = []
+        for name in dir(self.model):
+            live = None if name.startswith("_") else getattr(self.model, name)
+            if isinstance(live, np.ndarray) and live.size and live.flags.writeable:
+                self._model_fields.append((live, getattr(pristine, name)))
         self._pristine_opt = pristine.opt
         self.heading_sign = heading_sign  # +1: v0's heading; -1: the authors' (v1), v0's + pi
         self._speed_limit = TorqueSpeedLimit.of(self.model)
@@ -163,7 +162,7 @@ class Robot:
         return self.data.subtree_com[0, :2].copy()
 
     def yaw(self, caps: np.ndarray | None = None) -> float:
-        """Heading of the forward direction (lateral axis x up), rad in (-pi, pi]."""
+        """Heading of the forward direction, rad in (-pi, pi]: lateral axis x up (v0), or its opposite (v1)."""
         _, lat = self.centroid_and_lateral(self.caps() if caps is None else caps)
         sign = self.heading_sign
         return math.atan2(-sign * lat[0], sign * lat[1])
