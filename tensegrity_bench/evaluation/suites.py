@@ -149,7 +149,7 @@ def _hardware(version: int) -> tuple[Cell, ...]:
     return tuple(Cell(task, 3, episodes=1, steps=_steps(task, version), version=version) for task in TASKS)
 
 
-_DESCRIPTIONS = {
+_BUILDERS = {
     "nominal": (_nominal, "paper Fig. 5: tracking dispersion per waypoint offset, yaw rates"),
     "robustness": (_robustness, "paper Fig. 8: the five perturbation families at their levels"),
     "cross-morphology": (_cross_morphology, "paper Fig. 7: zero-shot transfer of a 3-bar graph policy"),
@@ -160,12 +160,12 @@ _DESCRIPTIONS = {
 
 def _register_both(name: str) -> None:
     """``name`` on the v1 tasks (suite version 2) and ``name-v0`` on the v0 tasks (suite version 1)."""
-    build, description = _DESCRIPTIONS[name]
+    build, description = _BUILDERS[name]
     register_suite(name)(lambda: Suite(name, 2, build(1), description))
     register_suite(f"{name}-v0")(lambda: Suite(f"{name}-v0", 1, build(0), f"{description} (v0 tasks)"))
 
 
-for _name in _DESCRIPTIONS:
+for _name in _BUILDERS:
     _register_both(_name)
 
 
