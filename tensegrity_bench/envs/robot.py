@@ -79,6 +79,14 @@ class TorqueSpeedLimit:
         model.actuator_forcerange[:, 0] = self.low
 
 
+def heading(lateral: np.ndarray, sign: float = 1.0) -> float:
+    """Yaw of the forward direction from the lateral axis (right minus left ring centroid), rad.
+
+    ``sign`` +1: lateral x up (v0); -1: the authors' heading (v1), v0's + pi.
+    """
+    return math.atan2(-sign * lateral[0], sign * lateral[1])
+
+
 @functools.lru_cache(maxsize=16)
 def _compiled(xml: str) -> mujoco.MjModel:
     """Compile each MJCF once per process (10 ms); robots take copies (0.3 ms)."""
@@ -164,8 +172,7 @@ class Robot:
     def yaw(self, caps: np.ndarray | None = None) -> float:
         """Heading of the forward direction, rad in (-pi, pi]: lateral axis x up (v0), or its opposite (v1)."""
         _, lat = self.centroid_and_lateral(self.caps() if caps is None else caps)
-        sign = self.heading_sign
-        return math.atan2(-sign * lat[0], sign * lat[1])
+        return heading(lat, self.heading_sign)
 
     def failure(self, max_speed: float) -> str | None:
         """Why the simulation can no longer be trusted, or None.

@@ -43,7 +43,7 @@ import numpy as np
 from gymnasium import spaces
 
 from tensegrity_bench.envs import tasks_v1 as _tasks_v1  # noqa: F401  (registers the v1 tasks)
-from tensegrity_bench.envs.robot import Robot
+from tensegrity_bench.envs.robot import Robot, heading
 from tensegrity_bench.envs.tasks import TASK_DIM, Task, make_task, task_versions
 from tensegrity_bench.generator.graph import EDGE_TYPES, edge_arrays
 from tensegrity_bench.morphology import load_morphology, load_morphology_file
@@ -278,8 +278,7 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         caps = self.robot.caps()
         centroid, lateral = self.robot.centroid_and_lateral(caps)
         com_after = self.robot.com_xy()
-        sign = self.robot.heading_sign
-        yaw_raw = math.atan2(-sign * lateral[0], sign * lateral[1])
+        yaw_raw = heading(lateral, self.robot.heading_sign)
         self._yaw = yaw_before + math.remainder(yaw_raw - yaw_before, math.tau)  # unwrap
         self._com = com_after
         task = self.task

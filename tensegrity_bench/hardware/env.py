@@ -21,10 +21,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from tensegrity_bench.envs.robot import heading
 from tensegrity_bench.envs.tasks import make_task, task_versions
 from tensegrity_bench.envs.tensegrity_env import ENV_VERSIONS, LATEST_VERSION, observation_from_caps, observation_space
 from tensegrity_bench.generator.graph import EDGE_TYPES, edge_arrays
-from tensegrity_bench.generator.pose import yaw_of
+from tensegrity_bench.generator.pose import lateral_axis
 from tensegrity_bench.hardware.bus import MotorBus
 from tensegrity_bench.hardware.config import RobotConfig
 from tensegrity_bench.hardware.mocap import MocapSource
@@ -91,7 +92,7 @@ class HardwareEnv(gym.Env):
 
     def _heading(self, caps: np.ndarray) -> float:
         """The task version's heading (v1: the authors', v0's + pi)."""
-        return yaw_of(caps) if self.heading_sign > 0 else math.remainder(yaw_of(caps) + math.pi, math.tau)
+        return heading(lateral_axis(caps), self.heading_sign)
 
     def _observe(self, caps: np.ndarray) -> Any:
         task = self.task.task_vector(caps.mean(axis=0)[:2])
