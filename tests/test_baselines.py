@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from tensegrity_bench.baselines import rundir
+from tensegrity_bench.baselines import edge_kernel, rundir
 from tensegrity_bench.baselines.graph_batch import GraphFeaturizer
 from tensegrity_bench.baselines.networks import GraphActor, GraphPlan, TwinCritic
 from tensegrity_bench.baselines.replay import ReplayBuffer
@@ -38,6 +38,51 @@ def test_fast_graph_actor_equals_the_straightforward_one(layers: int, batch: int
     actor.fast = False
     mu_naive, ls_naive = actor(nodes, edges, index, active)
     assert torch.allclose(mu_fast, mu_naive, atol=1e-5) and torch.allclose(ls_fast, ls_naive, atol=1e-5)
+
+
+@pytest.mark.parametrize("bars", [3, 5])
+def test_fused_edge_block_equals_the_torch_fast_path_and_the_naive_one(bars: int) -> None:
+    """Outputs and every parameter's gradient: compiled edge block vs torch ops vs the formula as written."""
+    assert edge_kernel.available(), "numba is a core dependency; the compiled edge block must run in CI"
+    _, index, types, active = _graph(bars)
+    nodes, edges = GraphFeaturizer(index, types)(torch.randn(64, 6 * 2 * bars + 2))
+    plan = GraphPlan(index, active)
+    results = []
+    for fast, fused in ((True, True), (True, False), (False, False)):
+        torch.manual_seed(7)
+        actor = GraphActor(2, fast=fast, fused=fused)
+        mu, log_std = actor.planned(nodes, edges, plan) if fast else actor(nodes, edges, index, active)
+        (mu.square().sum() + log_std.sum()).backward()
+        results.append((mu.detach(), [p.grad for p in actor.parameters()]))
+    (mu_fused, g_fused), (mu_torch, g_torch), (mu_naive, g_naive) = results
+    assert torch.allclose(mu_fused, mu_torch, atol=1e-6)
+    assert all(torch.allclose(a, b, rtol=1e-5, atol=1e-6) for a, b in zip(g_fused, g_torch, strict=True))
+    assert torch.allclose(mu_fused, mu_naive, atol=1e-5)
+    assert all(torch.allclose(a, b, rtol=1e-4, atol=1e-5) for a, b in zip(g_fused, g_naive, strict=True))
+
+
+def test_fused_sac_updates_equal_the_torch_path() -> None:
+    """30 G-SAC-2 updates from the same batches and seeds: the same parameters with and without the compiled block."""
+    env = gym.make("tbench/Tracking-v1", bars=3)
+    buffer = ReplayBuffer(300, 38, 6)
+    gen = np.random.default_rng(0)
+    for _ in range(300):
+        buffer.add(gen.normal(size=38), gen.uniform(-1, 1, 6), gen.normal(), gen.normal(size=38), False)
+    params = []
+    for fused in (True, False):
+        torch.manual_seed(0)
+        agent = SACAgent(SACConfig(algo="g-sac"), env)
+        agent.actor.actor.fused = fused
+        rng = np.random.default_rng(1)
+        for _ in range(30):
+            agent.update(buffer.sample(128, rng))
+        params.append([p.detach() for p in (*agent.actor.parameters(), *agent.critic.parameters())])
+    assert all(torch.allclose(a, b, rtol=1e-5, atol=1e-6) for a, b in zip(*params, strict=True))
+
+
+def test_fused_edge_block_is_skipped_where_it_does_not_apply() -> None:
+    x = torch.zeros(2, 3, 4)
+    assert edge_kernel.applies(x, x) and not edge_kernel.applies(x.double(), x)
 
 
 def test_graph_actor_is_size_agnostic_and_featurizer_matches_env() -> None:
@@ -192,6 +237,7 @@ def test_export_helpers_for_sb3_and_plain_modules(tmp_path: Path) -> None:
         (["--layers", "4"], "--layers must be 1, 2 or 3"),
         (["--steps", "0"], "--steps must be >= 1"),
         (["--threads", "0"], "--threads must be >= 1"),
+        (["--snapshot-every", "-1"], "--snapshot-every must be >= 0"),
         (["--resume", "/nonexistent/run"], "no such directory"),
     ],
 )
@@ -211,16 +257,31 @@ def test_resume_on_a_foreign_directory(monkeypatch, capsys, tmp_path: Path) -> N
 
 def test_train_cli_writes_the_run_layout(monkeypatch, tmp_path: Path) -> None:
     run = tmp_path / "run"
-    assert (
-        run_cli(["train", "--algo", "g-sac", "--steps", "300", "--out", str(run), "--threads", "1"], monkeypatch) == 0
-    )
-    assert {p.name for p in run.iterdir()} >= {"config.json", "curve.csv", "policy.pt", "checkpoint"}
+    args = ["train", "--algo", "g-sac", "--steps", "300", "--out", str(run), "--threads", "1"]
+    args += ["--snapshot-every", "150"]
+    assert run_cli(args, monkeypatch) == 0
+    assert {p.name for p in run.iterdir()} >= {"config.json", "curve.csv", "policy.pt", "checkpoint", "snapshots"}
+    assert [p.name for p in (run / "snapshots").iterdir()] == ["policy-150.pt"]  # the final policy is policy.pt
+    snapshot = Policy(run / "snapshots" / "policy-150.pt")
+    assert snapshot.meta.name == "run@150" and snapshot.meta.algo == "g-sac-2"
     config = json.loads((run / "config.json").read_text())
     assert config["algo"] == "g-sac" and config["layers"] == 2 and config["lr"] == 3e-4 and config["batch_size"] == 128
     with (run / "curve.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert rows[-1]["eval_return"] != "" and math.isfinite(float(rows[-1]["eval_return"]))
     assert run_cli(["train", "--out", str(run), "--steps", "10"], monkeypatch) == 2  # an existing run is kept
+
+
+@pytest.mark.parametrize("algo", ["td3", "ppo"])
+def test_sb3_train_writes_the_run_layout_and_snapshots(algo: str, monkeypatch, tmp_path: Path) -> None:
+    run = tmp_path / algo
+    args = ["train", "--algo", algo, "--steps", "300", "--out", str(run), "--threads", "1", "--snapshot-every", "200"]
+    assert run_cli(args, monkeypatch) == 0
+    assert {p.name for p in run.iterdir()} >= {"config.json", "curve.csv", "policy.pt", "checkpoint", "snapshots"}
+    assert [p.name for p in (run / "snapshots").iterdir()] == ["policy-200.pt"]
+    policy = Policy(run / "policy.pt")
+    assert policy.meta.algo == algo and policy.meta.version == 1
+    assert Policy(run / "snapshots" / "policy-200.pt").meta.name == f"{algo}@200"
 
 
 def test_resume_with_other_threads_keeps_the_config(monkeypatch, capsys, tmp_path: Path) -> None:

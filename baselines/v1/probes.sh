@@ -12,21 +12,15 @@ STEPS=${STEPS:-100000}
 THREADS=${THREADS:-1}  # torch threads of every run this invocation trains or resumes
 ONLY=${1:-*}
 
-run() {  # run NAME TASK ARGS...
+# shellcheck source=../train.sh
+source baselines/train.sh
+
+run() {  # run NAME TASK ARGS...: train (baselines/train.sh), then score on the task's nominal turning cell
   local name=$1 task=$2; shift 2
-  local dir=runs/v1/$name out=results/nominal-$task-only-$name.json
+  local out=results/nominal-$task-only-$name.json
   # shellcheck disable=SC2053  # $ONLY is a pattern on purpose
   [[ $name == $ONLY ]] || return 0
-  if [ -f "$dir/policy.pt" ]; then
-    echo "done:      $name"
-  elif [ -f "$dir/checkpoint/state.pt" ]; then
-    echo "resume:    $name"; "$TBENCH" train --resume "$dir" --threads "$THREADS"
-  else
-    rm -rf "$dir"; echo "start:     $name"
-    "$TBENCH" train --task "$task" "$@" --steps "$STEPS" --threads "$THREADS" --out "$dir"
-  fi
-  mkdir -p "baselines/v1/runs/$name"
-  cp "$dir/config.json" "$dir/curve.csv" "$dir/policy.pt" "baselines/v1/runs/$name/"
+  train_run "$name" --task "$task" "$@"
   if [ -f "$out" ]; then
     echo "have:      $out"
   else

@@ -5,7 +5,7 @@ GNN actor, per message-passing layer (d_v in, d_e = 4, d_h = 128, ReLU, sum aggr
     M_i = sum_j M_ij;  V_i' = ReLU(MLP_f(V_i, M_i)) with MLP_f: (d_v + d_h) -> d_h.
 Head on each actuator's active edge (i -> j): MLP_a(V_i, V_j, E_ij): (2 d_h + d_e) -> d_h -> 2 = (mu, log sigma).
 
-Two evaluations of the same parameters, selected by ``fast``:
+Evaluations of the same parameters, selected by ``fast`` and ``fused``:
 * naive: the formula as written, the message MLP run on every directed edge;
 * fast (default): exact algebra. The first linear layer of MLP_m on a concatenation is
   W_r V_i + W_s V_j + W_e E_ij + b, so each node is projected once and the projections are gathered
@@ -13,6 +13,9 @@ Two evaluations of the same parameters, selected by ``fast``:
   after it), so hidden activations are summed per node first and that layer runs once per node:
   sum_j (W h_ij + b) = W (sum_j h_ij) + deg_i b. Same function, about a quarter of the edge work.
 A test checks the two agree to 1e-5.
+* fused (default where numba is installed): the fast path with its per-edge gather/add/ReLU/sum and
+  that block's backward as one compiled loop each (``edge_kernel``); same operations in the same
+  order, so the same numbers as the torch expression (tests check outputs, gradients and updates).
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ import itertools
 import torch
 from torch import nn
 from torch.nn import functional as F
+
+from tensegrity_bench.baselines import edge_kernel
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # paper Table I
 NODE_DIM = 8  # cap position rel. centroid (3), velocity (3), task vector (2)
@@ -46,8 +51,8 @@ class MessageLayer(nn.Module):
         messages = v.new_zeros(v.shape[0], v.shape[1], per_edge.shape[-1]).index_add_(1, dst, per_edge)
         return F.relu(self.update(torch.cat([v, messages], dim=-1)))
 
-    def fast(self, v: torch.Tensor, e: torch.Tensor, plan: GraphPlan) -> torch.Tensor:
-        """Exact algebra on a receiver-sorted graph of uniform in-degree k (``plan``).
+    def fast(self, v: torch.Tensor, e: torch.Tensor, plan: GraphPlan, fused: bool = False) -> torch.Tensor:
+        """Exact algebra on a receiver-sorted graph of uniform in-degree k (``plan``); ``fused``: compiled edge block.
 
         hidden_ij = ReLU(W_r V_i + W_s V_j + W_e E_ij + b) is formed per edge from per-node
         projections (receivers broadcast, senders gathered); it is summed per receiver; MLP_m's last
@@ -62,9 +67,13 @@ class MessageLayer(nn.Module):
             recv, send = proj[..., :h] + b1, proj[..., h:]
         else:
             recv, send = F.linear(v, w1[:, :d], b1), F.linear(v, w1[:, d : 2 * d])
-        edge_term = F.linear(e, w1[:, 2 * d :]).view(batch, n, plan.k, h)
-        hidden = F.relu(recv.unsqueeze(2) + send.index_select(1, plan.sender).view(batch, n, plan.k, h) + edge_term)
-        summed = hidden.sum(dim=2)
+        edge_term = F.linear(e, w1[:, 2 * d :])
+        if fused and edge_kernel.applies(recv, send, edge_term):
+            summed = edge_kernel.FusedEdgeSum.apply(recv, send, edge_term, plan.sender, plan.k)
+        else:
+            gathered = send.index_select(1, plan.sender).view(batch, n, plan.k, h)
+            hidden = F.relu(recv.unsqueeze(2) + gathered + edge_term.view(batch, n, plan.k, h))
+            summed = hidden.sum(dim=2)
         u = self.update.weight
         u_v, u_m = u[:, :d], u[:, d:]
         if batch >= FOLD_MIN_BATCH:  # folding costs d_h^3 once and saves V d_h^2 per sample
@@ -102,7 +111,7 @@ class GraphPlan:
 class GraphActor(nn.Module):
     """The paper's GNN actor: (mu, log sigma) for every actuator from graph observations."""
 
-    def __init__(self, layers: int = 2, hidden: int = 128, fast: bool = True) -> None:
+    def __init__(self, layers: int = 2, hidden: int = 128, fast: bool = True, fused: bool = True) -> None:
         super().__init__()
         if layers < 1:
             raise ValueError(f"layers must be >= 1, got {layers}")
@@ -112,6 +121,7 @@ class GraphActor(nn.Module):
         self.head2 = nn.Linear(hidden, 2)
         self.hidden = hidden
         self.fast = fast
+        self.fused = fused and edge_kernel.available()  # the compiled edge block of the fast path
 
     def forward(
         self, nodes: torch.Tensor, edges: torch.Tensor, edge_index: torch.Tensor, active: torch.Tensor
@@ -134,7 +144,7 @@ class GraphActor(nn.Module):
         e_sorted = edges.index_select(1, plan.order)
         v = nodes
         for layer in self.layers:
-            v = layer.fast(v, e_sorted, plan)
+            v = layer.fast(v, e_sorted, plan, self.fused)
         h = self.hidden
         w, b = self.head1.weight, self.head1.bias
         hid = F.relu(

@@ -53,6 +53,7 @@ class SACConfig:
     updates_per_step: int = 1
     eval_every: int = 10_000  # env steps between deterministic evaluation episodes
     checkpoint_minutes: float = 5.0  # wall-clock minutes between checkpoints
+    snapshot_every: int = 0  # env steps between policy snapshots (snapshots/policy-STEP.pt); 0: none
     threads: int = 2  # torch threads
     tbench_version: str = field(default=__version__)
 
@@ -98,6 +99,21 @@ class SACAgent:
         self.opt_alpha = torch.optim.Adam([self.log_alpha], lr=config.lr, fused=True)
         self._critic_params = list(self.critic.parameters())
         self._target_params = list(self.critic_target.parameters())
+        self._policy_module: torch.jit.ScriptModule | None = None
+
+    def policy_module(self) -> torch.jit.ScriptModule:
+        """The policy-file module (deterministic tanh(mu)), scripted once and sharing the actor's parameters.
+
+        Training scripts it before the first step, so a module that cannot be scripted fails at once and
+        edits to the source during a long run cannot break the export at its end.
+        """
+        if self._policy_module is None:
+            if self.config.algo == "g-sac":
+                module: nn.Module = ExportedGraphPolicy(self.actor.actor)
+            else:
+                module = ExportedFlatPolicy(self.actor)
+            self._policy_module = torch.jit.script(module.eval())
+        return self._policy_module
 
     def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """tanh-squashed Gaussian action and its log-probability (with the tanh Jacobian)."""
@@ -207,13 +223,9 @@ class ExportedFlatPolicy(nn.Module):
 def export(agent: SACAgent, path: Path, name: str, morphology: str = "") -> Path:
     """Write the agent's deterministic policy as a tbench policy file (``morphology``: the digest trained on)."""
     cfg = agent.config
-    if cfg.algo == "g-sac":
-        module: nn.Module = ExportedGraphPolicy(agent.actor.actor)
-        obs_mode, algo = "graph", f"g-sac-{cfg.layers}"
-    else:
-        module, obs_mode, algo = ExportedFlatPolicy(agent.actor), "flat", "m-sac"
+    obs_mode, algo = ("graph", f"g-sac-{cfg.layers}") if cfg.algo == "g-sac" else ("flat", "m-sac")
     meta = PolicyMeta(obs_mode, cfg.task, cfg.bars, algo, name, version=cfg.version, morphology=morphology)
-    return save_policy(module, path, meta)
+    return save_policy(agent.policy_module(), path, meta)
 
 
 def _episode_seed(seed: int, episode: int, stream: int = 0) -> int:
@@ -236,6 +248,8 @@ def train(
     env = make(config.task, config.version, **where, **config.task_kwargs)
     eval_env = make(config.task, config.version, **where, **config.task_kwargs)
     agent = SACAgent(config, env)
+    agent.policy_module()  # scripted now: fails before training, immune to source edits during the run
+    digest = env.unwrapped.morphology.digest
     buffer = ReplayBuffer(
         min(config.buffer_size, config.steps), *env.observation_space.shape, env.action_space.shape[0]
     )
@@ -289,6 +303,9 @@ def train(
                 on_progress(step, sps, float(np.mean(recent)))
             obs, _ = env.reset(seed=_episode_seed(config.seed, episode))
             ep_return, ep_len = 0.0, 0
+        if config.snapshot_every and step % config.snapshot_every == 0 and step < config.steps:
+            (run / "snapshots").mkdir(exist_ok=True)
+            export(agent, run / "snapshots" / f"policy-{step}.pt", f"{run.name}@{step}", digest)
         if step % config.eval_every == 0 or step == config.steps:
             curve.append(
                 step=step,
@@ -301,7 +318,7 @@ def train(
     _checkpoint(run, agent, buffer, rng, step, episode, wall_offset + time.perf_counter() - start)
     env.close()
     eval_env.close()
-    return export(agent, run / "policy.pt", run.name, env.unwrapped.morphology.digest)
+    return export(agent, run / "policy.pt", run.name, digest)
 
 
 def evaluate_return(agent: SACAgent, env: Any, seed: int) -> float:

@@ -46,6 +46,7 @@ class SB3Config:
     n_steps: int = 2048  # PPO rollout length (SB3 default)
     eval_every: int = 10_000
     checkpoint_minutes: float = 5.0
+    snapshot_every: int = 0  # env steps between policy snapshots (snapshots/policy-STEP.pt); 0: none
     threads: int = 2
     tbench_version: str = field(default=__version__)
 
@@ -92,6 +93,7 @@ def train_sb3(config: SB3Config, run: Path, resume: bool = False, on_progress: A
         model = _make_model(config, env)
         done_steps, wall_offset, episode = 0, 0.0, 0
     curve = rundir.Curve(run, resume_step=done_steps if resume else None)
+    digest = env.unwrapped.morphology.digest
     start = time.perf_counter()
 
     class Recorder(BaseCallback):
@@ -124,6 +126,10 @@ def train_sb3(config: SB3Config, run: Path, resume: bool = False, on_progress: A
                 if now - self.last_ckpt > 60 * config.checkpoint_minutes:
                     _checkpoint(run, self.model, config, step, self.episode, wall_offset + now - start)
                     self.last_ckpt = now
+            if config.snapshot_every and step % config.snapshot_every == 0 and step < config.steps:
+                (run / "snapshots").mkdir(exist_ok=True)
+                path = run / "snapshots" / f"policy-{step}.pt"
+                export_sb3(self.model, path, config.task, config.bars, f"{run.name}@{step}", config.version, digest)
             if step % config.eval_every == 0:
                 curve.append(
                     step=step,
@@ -139,7 +145,6 @@ def train_sb3(config: SB3Config, run: Path, resume: bool = False, on_progress: A
     )
     env.close()
     eval_env.close()
-    digest = env.unwrapped.morphology.digest
     return export_sb3(model, run / "policy.pt", config.task, config.bars, run.name, config.version, digest)
 
 

@@ -1,19 +1,26 @@
-"""Training-speed benchmark: G-SAC-2 (fast and naive actor), M-SAC and Stable-Baselines3 SAC.
+"""Training-speed benchmark: G-SAC-2 (fused, torch-only and naive actor), M-SAC and Stable-Baselines3 SAC.
 
 Every side runs the same env (3-bar Tracking-v1, flat observations) with the same settings (batch 128,
 one update per env step, 2 x 128 networks) in this one process, one after the other, after an
 untimed warm-up that fills the replay buffer and warms the caches. The figures that matter are the
 ratios; absolute steps/s drift with the machine's load.
+
+The matmul floor of a G-SAC-2 update: every matrix product one update runs (forward and backward,
+recorded at the dispatcher with their shapes, strides and dtypes) is replayed on its own, and the
+floor is the sum of their median times, so ``gsac2_update_vs_floor`` = measured update time / the
+time this machine's GEMM kernels need for the same products alone.
 """
 
 from __future__ import annotations
 
 import time
+from statistics import median
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
+from torch.utils._python_dispatch import TorchDispatchMode
 
 from tensegrity_bench.baselines.replay import ReplayBuffer
 from tensegrity_bench.baselines.sac import SACAgent, SACConfig, export
@@ -24,9 +31,11 @@ WARMUP_STEPS = 300
 INFERENCE_SAMPLES = 1000
 
 
-def _sac_steps_per_s(algo: str, steps: int, naive: bool = False, layers: int = 2) -> float:
+def _sac_steps_per_s(algo: str, steps: int, naive: bool = False, layers: int = 2, fused: bool = True) -> float:
     env = gym.make(ENV_ID, bars=3)
     agent = SACAgent(SACConfig(algo=algo, layers=layers), env, naive=naive)
+    if algo == "g-sac":
+        agent.actor.actor.fused &= fused
     buffer = ReplayBuffer(WARMUP_STEPS + steps + 1, *env.observation_space.shape, env.action_space.shape[0])
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=0)
@@ -45,6 +54,73 @@ def _sac_steps_per_s(algo: str, steps: int, naive: bool = False, layers: int = 2
     start = time.perf_counter()
     run(steps)
     return steps / (time.perf_counter() - start)
+
+
+MATMULS = {"mm", "addmm", "bmm", "baddbmm"}  # aten ops (overload packet names) counted as matrix products
+
+
+class _RecordMatmuls(TorchDispatchMode):
+    """Records every matrix product dispatched while active: (op, args) with the tensors kept."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls: list[tuple[Any, tuple[Any, ...], dict[str, Any]]] = []
+
+    def __torch_dispatch__(self, func: Any, types: Any, args: tuple = (), kwargs: dict | None = None) -> Any:
+        kwargs = kwargs or {}
+        if func.overloadpacket.__name__ in MATMULS:
+            self.calls.append((func, args, kwargs))
+        return func(*args, **kwargs)
+
+
+def _matmul_flop(func: Any, args: tuple[Any, ...]) -> float:
+    name = func.overloadpacket.__name__
+    a, b = (args[0], args[1]) if name in ("mm", "bmm") else (args[1], args[2])
+    batch = a.shape[0] if a.dim() == 3 else 1
+    return 2.0 * batch * a.shape[-2] * a.shape[-1] * b.shape[-1]
+
+
+def _update_floor(steps: int) -> dict[str, float]:
+    """One G-SAC-2 update's measured time against the time of its own matrix products alone."""
+    env = gym.make(ENV_ID, bars=3)
+    agent = SACAgent(SACConfig(algo="g-sac"), env)
+    buffer = ReplayBuffer(WARMUP_STEPS, *env.observation_space.shape, env.action_space.shape[0])
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=0)
+    for _ in range(WARMUP_STEPS):
+        action = env.action_space.sample()
+        next_obs, reward, terminated, truncated, _ = env.step(action)
+        buffer.add(obs, action, reward, next_obs, terminated)
+        obs = env.reset()[0] if terminated or truncated else next_obs
+    batches = [buffer.sample(128, rng) for _ in range(steps)]
+    for batch in batches[:20]:
+        agent.update(batch)
+    times = []
+    for batch in batches:
+        start = time.perf_counter()
+        agent.update(batch)
+        times.append(time.perf_counter() - start)
+    with _RecordMatmuls() as record:
+        agent.update(batches[0])
+    floor = 0.0
+    for func, args, kwargs in record.calls:
+        func(*args, **kwargs)
+        samples = []
+        for _ in range(max(20, steps // 10)):
+            start = time.perf_counter()
+            func(*args, **kwargs)
+            samples.append(time.perf_counter() - start)
+        floor += median(samples)
+    flop = sum(_matmul_flop(func, args) for func, args, _ in record.calls)
+    update = median(times)
+    return {
+        "gsac2_update_ms": 1e3 * update,
+        "gsac2_update_matmuls": len(record.calls),
+        "gsac2_update_matmul_gflop": flop / 1e9,
+        "gsac2_matmul_floor_ms": 1e3 * floor,
+        "gemm_gflop_per_s": flop / floor / 1e9,
+        "gsac2_update_vs_floor": update / floor,
+    }
 
 
 def _sb3_sac_steps_per_s(steps: int) -> float:
@@ -97,14 +173,18 @@ def measure(steps: int = 500, threads: int = 2) -> dict[str, Any]:
     torch.set_num_threads(threads)
     out: dict[str, Any] = {
         "gsac2_steps_per_s": _sac_steps_per_s("g-sac", steps),
+        "gsac2_unfused_steps_per_s": _sac_steps_per_s("g-sac", steps, fused=False),
         "gsac2_naive_steps_per_s": _sac_steps_per_s("g-sac", steps, naive=True),
         "msac_steps_per_s": _sac_steps_per_s("m-sac", steps),
         "sb3_sac_steps_per_s": _sb3_sac_steps_per_s(steps),
     }
+    out.update(_update_floor(steps))
     torch.set_num_threads(1)
     out["inference_p50_us"] = _inference_p50_us()
     torch.set_num_threads(threads)
     out["gsac2_vs_naive"] = out["gsac2_steps_per_s"] / out["gsac2_naive_steps_per_s"]
+    out["gsac2_vs_unfused"] = out["gsac2_steps_per_s"] / out["gsac2_unfused_steps_per_s"]
+    out["gsac2_vs_sb3_sac"] = out["gsac2_steps_per_s"] / out["sb3_sac_steps_per_s"]
     out["msac_vs_sb3_sac"] = out["msac_steps_per_s"] / out["sb3_sac_steps_per_s"]
     out["steps"], out["threads"] = steps, threads
     out["machine"] = machine()

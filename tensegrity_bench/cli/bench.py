@@ -89,7 +89,11 @@ def bench(
     threads: Annotated[int, typer.Option(help="Torch threads.")] = 2,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
 ) -> None:
-    """Training steps/s of G-SAC-2 (fast vs naive actor), M-SAC vs SB3 SAC, and G-SAC-2 inference p50."""
+    """Training steps/s of G-SAC-2 (fast vs naive actor) and M-SAC vs SB3 SAC, side by side in this run.
+
+    Also one G-SAC-2 update against its matmul floor (the update's own matrix products replayed
+    alone at their shapes) and the policy file's single-observation inference p50.
+    """
     from tensegrity_bench.bench.training import measure
 
     if steps < 1 or threads < 1:
@@ -101,14 +105,28 @@ def bench(
     table = Table(title=f"training speed, 3-bar tracking, batch 128, UTD 1, {threads} threads, {steps} steps each")
     table.add_column("figure")
     table.add_column("value", justify="right")
-    table.add_column("goal", justify="right")
-    table.add_row("G-SAC-2 steps/s", f"{result['gsac2_steps_per_s']:.1f}", ">= 150")
-    table.add_row("G-SAC-2 naive edge-MLP steps/s", f"{result['gsac2_naive_steps_per_s']:.1f}", "")
-    table.add_row("  ratio fast / naive", f"{result['gsac2_vs_naive']:.2f}x", ">= 4x")
-    table.add_row("M-SAC steps/s", f"{result['msac_steps_per_s']:.1f}", "")
-    table.add_row("SB3 SAC steps/s", f"{result['sb3_sac_steps_per_s']:.1f}", "")
-    table.add_row("  ratio M-SAC / SB3 SAC", f"{result['msac_vs_sb3_sac']:.2f}x", ">= 3x")
-    table.add_row("G-SAC-2 inference p50 (1 obs)", f"{result['inference_p50_us']:.0f} us", "<= 100 us")
+    table.add_column("goal / note", justify="right")
+    rows = [
+        ("G-SAC-2 steps/s", f"{result['gsac2_steps_per_s']:.1f}", ""),
+        ("G-SAC-2 without the compiled edge block", f"{result['gsac2_unfused_steps_per_s']:.1f}", ""),
+        ("G-SAC-2 naive edge-MLP steps/s", f"{result['gsac2_naive_steps_per_s']:.1f}", ""),
+        ("  ratio G-SAC-2 / without the block", f"{result['gsac2_vs_unfused']:.2f}x", ""),
+        ("  ratio G-SAC-2 / naive", f"{result['gsac2_vs_naive']:.2f}x", ""),
+        ("M-SAC steps/s", f"{result['msac_steps_per_s']:.1f}", ""),
+        ("SB3 SAC steps/s", f"{result['sb3_sac_steps_per_s']:.1f}", ""),
+        ("  ratio G-SAC-2 / SB3 SAC", f"{result['gsac2_vs_sb3_sac']:.2f}x", ">= 1x"),
+        ("  ratio M-SAC / SB3 SAC", f"{result['msac_vs_sb3_sac']:.2f}x", ">= 3x"),
+        ("G-SAC-2 update (median)", f"{result['gsac2_update_ms']:.2f} ms", ""),
+        (
+            f"  its {result['gsac2_update_matmuls']} matmuls alone",
+            f"{result['gsac2_matmul_floor_ms']:.2f} ms",
+            f"{result['gsac2_update_matmul_gflop']:.3f} GFLOP at {result['gemm_gflop_per_s']:.0f} GFLOP/s",
+        ),
+        ("  ratio update / matmul floor", f"{result['gsac2_update_vs_floor']:.2f}x", "<= 1.5x"),
+        ("G-SAC-2 inference p50 (1 obs)", f"{result['inference_p50_us']:.0f} us", "<= 100 us"),
+    ]
+    for row in rows:
+        table.add_row(*row)
     Console().print(table)
     info = result["machine"]
     typer.echo(f"machine: {info['cpu']}, {info['cores']} logical cores, {' '.join(info['isa']) or 'no AVX2'}")

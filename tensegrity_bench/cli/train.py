@@ -64,6 +64,9 @@ def train(
         typer.Option(help="Torch threads (default 2; with --resume, the run's own unless given)."),
     ] = None,
     checkpoint_minutes: Annotated[float, typer.Option(help="Minutes between checkpoints.")] = 5.0,
+    snapshot_every: Annotated[
+        int, typer.Option(help="Env steps between policy snapshots, RUN/snapshots/policy-STEP.pt (0: none).")
+    ] = 0,
 ) -> None:
     """Train a reference baseline: curve.csv, checkpoints every few minutes, policy.pt at the end."""
     from tensegrity_bench.baselines import rundir
@@ -106,6 +109,8 @@ def train(
             raise UserError(f"--bars must be a whole number from 3 to 12, got {bars}")
         if steps < 1:
             raise UserError(f"--steps must be >= 1, got {steps}")
+        if snapshot_every < 0:
+            raise UserError(f"--snapshot-every must be >= 0 (0: no snapshots), got {snapshot_every}")
         if morphology is not None:
             from tensegrity_bench.morphology import MorphologyError, load_morphology_file
 
@@ -134,6 +139,7 @@ def train(
             "steps": steps,
             "seed": seed,
             "checkpoint_minutes": checkpoint_minutes,
+            "snapshot_every": snapshot_every,
             **({} if threads is None else {"threads": threads}),  # else the config's default
         }
         config = SACConfig(layers=layers, **common) if algo in ("g-sac", "m-sac") else SB3Config(**common)

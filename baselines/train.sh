@@ -1,0 +1,22 @@
+# Sourced by baselines/v1/*.sh: `train_run NAME ARGS...` trains runs/v1/NAME with `tbench train ARGS
+# --steps $STEPS --threads $THREADS` unless it has finished (policy.pt: skipped) or was killed
+# (checkpoint: resumed with --resume), then copies config.json, curve.csv, policy.pt and any
+# snapshots to baselines/v1/runs/NAME/ (the committed copy). Runs whose NAME does not match the
+# shell pattern $ONLY are skipped, not deleted.
+train_run() {
+  local name=$1; shift
+  local dir=runs/v1/$name keep=baselines/v1/runs/$name
+  # shellcheck disable=SC2053  # $ONLY is a pattern on purpose
+  [[ $name == $ONLY ]] || return 0
+  if [ -f "$dir/policy.pt" ]; then
+    echo "done:      $name"
+  elif [ -f "$dir/checkpoint/state.pt" ]; then
+    echo "resume:    $name"; "$TBENCH" train --resume "$dir" --threads "$THREADS"
+  else
+    rm -rf "$dir"; echo "start:     $name"
+    "$TBENCH" train "$@" --steps "$STEPS" --threads "$THREADS" --out "$dir"
+  fi
+  mkdir -p "$keep"
+  cp "$dir/config.json" "$dir/curve.csv" "$dir/policy.pt" "$keep/"
+  if [ -d "$dir/snapshots" ]; then mkdir -p "$keep/snapshots"; cp "$dir"/snapshots/*.pt "$keep/snapshots/"; fi
+}
