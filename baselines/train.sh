@@ -2,7 +2,7 @@
 # --steps $STEPS --threads $THREADS` unless it has finished (policy.pt: skipped) or was killed
 # (checkpoint: resumed with --resume), then copies config.json, curve.csv, policy.pt and any
 # snapshots to baselines/v1/runs/NAME/ (the committed copy). Runs whose NAME does not match the
-# shell pattern $ONLY are skipped, not deleted.
+# shell pattern $ONLY are skipped, not deleted. $RESUME_ARGS go to every --resume (a new --steps).
 train_run() {
   local name=$1; shift
   local dir=runs/v1/$name keep=baselines/v1/runs/$name
@@ -11,7 +11,8 @@ train_run() {
   if [ -f "$dir/policy.pt" ]; then
     echo "done:      $name"
   elif [ -f "$dir/checkpoint/state.pt" ]; then
-    echo "resume:    $name"; "$TBENCH" train --resume "$dir" --threads "$THREADS"
+    # shellcheck disable=SC2086  # RESUME_ARGS are words on purpose
+    echo "resume:    $name"; "$TBENCH" train --resume "$dir" --threads "$THREADS" ${RESUME_ARGS:-}
   else
     rm -rf "$dir"; echo "start:     $name"
     "$TBENCH" train "$@" --steps "$STEPS" --threads "$THREADS" --out "$dir"

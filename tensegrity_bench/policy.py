@@ -1,7 +1,9 @@
 """The policy file: a TorchScript module plus a ``tbench.json`` extra file. Any framework can write one.
 
-``tbench.json`` = {"format": 1, "obs_mode": "flat" | "graph", "task": ..., "bars": N trained on,
-"algo": ..., "name": ..., "version": the task version trained on (absent: 0, files before v1)}.
+``tbench.json`` = {"format": 1, "obs_mode": "flat" | "graph", "task": the task trained on, or "any"
+for a policy made to play every primitive, "bars": N trained on, "algo": ..., "name": ..., "version":
+the task version trained on (absent: 0, files before v1)}. ``tbench eval`` plays a policy only on
+cells of its own task unless told otherwise (``--policy TASK=FILE``, ``--any-task``).
 
 * flat: ``forward(obs: Tensor[B, D]) -> Tensor[B, A]``, D and A those of the env at ``bars``;
 * graph: ``forward(nodes: Tensor[B, V, 8], edges: Tensor[B, E, 4], edge_index: Tensor[2, E] (int64),
@@ -29,6 +31,8 @@ from tensegrity_bench.atomic import atomic_path
 POLICY_FORMAT = 1
 OBS_MODES = ("flat", "graph")
 META_FILE = "tbench.json"
+
+ANY_TASK = "any"  # metadata task of a policy made for every primitive
 
 
 class PolicyError(ValueError):

@@ -195,6 +195,39 @@ def test_resume_after_a_kill_continues_the_same_run(tmp_path: Path) -> None:
     assert returns(straight) == returns(killed) and len(returns(killed)) == 4
 
 
+def test_resume_with_a_larger_budget_continues_as_if_it_had_had_it(monkeypatch, capsys, tmp_path: Path) -> None:
+    """500 steps, then --resume --steps 1000, against 1000 steps straight (v0: 500-step episodes)."""
+    straight, extended = tmp_path / "a", tmp_path / "b"
+    common = ["train", "--algo", "m-sac", "--version", "0", "--threads", "1"]
+    assert run_cli([*common, "--steps", "1000", "--out", str(straight)], monkeypatch) == 0
+    assert run_cli([*common, "--steps", "500", "--out", str(extended)], monkeypatch) == 0
+    capsys.readouterr()
+    assert run_cli(["train", "--resume", str(extended), "--steps", "400"], monkeypatch) == 2
+    assert "its checkpoint is at step 500 already" in capsys.readouterr().err
+    assert json.loads((extended / "config.json").read_text())["steps"] == 500  # a refused resume changes nothing
+    assert run_cli(["train", "--resume", str(extended), "--steps", "1000"], monkeypatch) == 0
+    assert "extending" in capsys.readouterr().out
+    assert json.loads((extended / "config.json").read_text())["steps"] == 1000
+    a, b = np.load(straight / "checkpoint" / "replay.npz"), np.load(extended / "checkpoint" / "replay.npz")
+    assert all(np.array_equal(a[k], b[k]) for k in a.files)
+
+
+def test_resume_refuses_corrupt_configs_and_checkpoints(monkeypatch, capsys, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    start = ["train", "--algo", "m-sac", "--steps", "300", "--threads", "1", "--out", str(run)]
+    assert run_cli(start, monkeypatch) == 0
+    config = json.loads((run / "config.json").read_text())
+    (run / "config.json").write_text(json.dumps({**config, "steps": "lots"}))
+    assert run_cli(["train", "--resume", str(run)], monkeypatch) == 2
+    assert "config.json steps must be int, got 'lots'" in capsys.readouterr().err
+    (run / "config.json").write_text(json.dumps(config))
+    (run / "checkpoint" / "state.pt").write_bytes(b"truncated")
+    assert run_cli(["train", "--resume", str(run), "--steps", "600"], monkeypatch) == 2
+    err = capsys.readouterr().err
+    assert "checkpoint/state.pt is unreadable" in err and err.count("\n") == 1
+    assert json.loads((run / "config.json").read_text()) == config
+
+
 def test_exported_graph_policy_runs_through_eval_on_other_bar_counts(tmp_path: Path, monkeypatch) -> None:
     env = gym.make("tbench/Tracking-v0", bars=3)
     agent = SACAgent(SACConfig(algo="g-sac"), env)

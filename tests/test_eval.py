@@ -47,7 +47,7 @@ class EdgePolicy(torch.nn.Module):
 
 
 def write(path: Path, module: torch.nn.Module, **meta) -> Path:
-    record = {"format": 1, "obs_mode": "flat", "task": "tracking", "bars": 3, "algo": "test", "name": path.stem}
+    record = {"format": 1, "obs_mode": "flat", "task": "any", "bars": 3, "algo": "test", "name": path.stem}
     record.update(meta)
     torch.jit.save(torch.jit.script(module), str(path), _extra_files={"tbench.json": json.dumps(record)})
     return path
@@ -199,6 +199,25 @@ def test_bad_policy_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsy
     assert "unknown suite" in _err([str(flat), "--suite", "hard", *common], monkeypatch, capsys)
     assert "--policy takes TASK=FILE" in _err(["--policy", "dance=x.pt", *common], monkeypatch, capsys)
     assert not out.exists()
+
+
+def test_a_policy_plays_its_own_tasks_cells_and_results_are_never_replaced(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    tracker = write(tmp_path / "policy.pt", FlatPolicy(), task="tracking", name="gsac2-run", version=1)
+    out = tmp_path / "r.json"
+    err = _err([str(tracker), "--quick", "--out", str(out)], monkeypatch, capsys)
+    assert "trained on tracking but would play the suite's turn-ccw cells" in err and not out.exists()
+    mapped = ["--policy", f"turn-ccw={tracker}", "--policy", f"turn-cw={tracker}"]  # the user said so
+    for args in (["--task", "tracking"], ["--any-task"], mapped):
+        assert run_cli(["eval", str(tracker), "--quick", "--out", str(out), "--overwrite", *args], monkeypatch) == 0
+    monkeypatch.chdir(tmp_path)
+    assert run_cli(["eval", str(tracker), "--quick", "--task", "tracking"], monkeypatch) == 0
+    made = tmp_path / "results" / "nominal-gsac2-run-quick.json"  # named after the run, not the file stem
+    before = made.read_bytes()
+    capsys.readouterr()
+    err = _err([str(tracker), "--quick", "--task", "tracking"], monkeypatch, capsys)
+    assert "exists (results are never replaced silently)" in err and made.read_bytes() == before
 
 
 class NaNPolicy(torch.nn.Module):

@@ -279,11 +279,18 @@ def test_sigterm_ends_the_trial_with_motors_safe(tmp_path: Path) -> None:
     import os
     import signal
 
-    threading.Timer(0.6, os.kill, (os.getpid(), signal.SIGTERM)).start()
-    log = tmp_path / "log.jsonl"
-    results = hw_eval(_policy(tmp_path), EXAMPLE, "tracking", 5.0, twin=True, log_path=log)
-    assert results["cells"][0]["flagged"][0]["flags"] == ["stopped by signal"]
-    assert signal.getsignal(signal.SIGTERM) is not None  # the previous handler is back
+    def mine(signum: int, frame: object) -> None:  # the caller's own handler, which the trial must put back
+        raise AssertionError("the trial's handler should have caught this SIGTERM")
+
+    previous = signal.signal(signal.SIGTERM, mine)
+    try:
+        threading.Timer(0.6, os.kill, (os.getpid(), signal.SIGTERM)).start()
+        log = tmp_path / "log.jsonl"
+        results = hw_eval(_policy(tmp_path), EXAMPLE, "tracking", 5.0, twin=True, log_path=log)
+        assert results["cells"][0]["flagged"][0]["flags"] == ["stopped by signal"]
+        assert signal.getsignal(signal.SIGTERM) is mine  # the previous handler is back
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def test_dry_run_sends_nothing_but_logs_frames(tmp_path: Path) -> None:

@@ -42,7 +42,12 @@ def test_every_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -
     assert "has no finished episode yet" in capsys.readouterr().err
 
     nominal = tmp_path / "nominal.json"
-    assert run_cli(["eval", str(NOMINAL), "--suite", "nominal", "--quick", "--out", str(nominal)], monkeypatch) == 0
+    assert (
+        run_cli(
+            ["eval", str(NOMINAL), "--suite", "nominal", "--quick", "--any-task", "--out", str(nominal)], monkeypatch
+        )
+        == 0
+    )
     assert run_cli(["plot", "nominal", str(nominal), "--out", str(tmp_path / "n.png")], monkeypatch) == 0
     assert _png(tmp_path / "n.png")
 
@@ -61,7 +66,12 @@ def test_every_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -
     assert _png(tmp_path / "t.png")
 
     robust = tmp_path / "rob.json"
-    assert run_cli(["eval", str(NOMINAL), "--suite", "robustness", "--quick", "--out", str(robust)], monkeypatch) == 0
+    assert (
+        run_cli(
+            ["eval", str(NOMINAL), "--suite", "robustness", "--quick", "--any-task", "--out", str(robust)], monkeypatch
+        )
+        == 0
+    )
     assert run_cli(["plot", "robustness", str(robust), str(robust), "--out", str(tmp_path / "r.png")], monkeypatch) == 0
     assert _png(tmp_path / "r.png")
 

@@ -81,7 +81,9 @@ def test_an_installed_plugin_reaches_info_train_and_eval(tmp_path: Path) -> None
     for needle in ("spin", "heavy", "spin-demo", "spin_plugin", "loaded"):
         assert needle in info.stdout
     out = tmp_path / "r.json"  # eval: the default worker process builds the plugin's envs too
-    run = _tbench(["eval", str(NOMINAL), "--suite", "spin-demo", "--out", str(out)], tmp_path, PYTHONPATH=str(site))
+    run = _tbench(
+        ["eval", str(NOMINAL), "--suite", "spin-demo", "--any-task", "--out", str(out)], tmp_path, PYTHONPATH=str(site)
+    )
     assert run.returncode == 0, run.stderr
     cell = json.loads(out.read_text())["cells"][0]
     assert (cell["task"], cell["perturbation"], cell["level"], cell["episodes"]) == ("spin", "heavy", 1.5, 2)

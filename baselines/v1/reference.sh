@@ -41,9 +41,21 @@ for seed in 0 1 2; do  # depth ablation on tracking (G-SAC-2 is above)
   cell g-sac-1 tracking "$seed"
   cell g-sac-3 tracking "$seed"
 done
+extend() {  # extend ALGO TASK: the seed-0 run continued from its 300k checkpoint to 5x the budget
+  local base=$1-$2-3bar-s0-300k name=$1-$2-3bar-s0-1500k
+  # shellcheck disable=SC2053  # $ONLY is a pattern on purpose
+  [[ $name == $ONLY ]] || return 0
+  if [ ! -f "runs/v1/$name/config.json" ]; then
+    if [ ! -f "runs/v1/$base/policy.pt" ]; then echo "not yet:   $name (needs $base)"; return 0; fi
+    mkdir -p "runs/v1/$name"
+    cp -r "runs/v1/$base/config.json" "runs/v1/$base/curve.csv" "runs/v1/$base/checkpoint" "runs/v1/$name/"
+  fi
+  RESUME_ARGS="--steps $((5 * BUDGET)) --snapshot-every $BUDGET" train_run "$name"
+}
+
 for task in tracking turn-ccw turn-cw; do  # does the conclusion change with 5x the budget?
-  cell g-sac-2 "$task" 0 1500000 300000
-  cell m-sac "$task" 0 1500000 300000
+  extend g-sac-2 "$task"
+  extend m-sac "$task"
 done
 for seed in 3 4; do  # the remaining seeds of the central comparison
   for task in tracking turn-ccw turn-cw; do

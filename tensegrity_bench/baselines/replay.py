@@ -56,4 +56,6 @@ class ReplayBuffer:
                 raise ValueError(f"{path} does not fit this buffer ({n} x {data['obs'].shape[1]})")
             for name in ("obs", "next_obs", "actions", "rewards", "terminated"):
                 getattr(self, name)[:n] = data[name]
-            self.size, self.pos = n, int(data["pos"])
+            # A buffer saved full continues its ring; one loaded into a larger buffer (a run given a
+            # larger budget) continues after its last row, as if it had had that capacity throughout.
+            self.size, self.pos = n, int(data["pos"]) if n == self.capacity else n

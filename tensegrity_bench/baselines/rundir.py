@@ -10,11 +10,12 @@ Layout of ``DIR``:
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import shutil
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from tensegrity_bench.atomic import atomic_path
 
@@ -44,6 +45,12 @@ def write_config(run: Path, config: Any) -> None:
     (run / MARKER).write_text(json.dumps(asdict(config), indent=1, sort_keys=True) + "\n")
 
 
+def rewrite_config(run: Path, config: Any) -> None:
+    """Replace an existing run's config.json atomically (a resumed run given a new budget)."""
+    with atomic_path(run / MARKER) as tmp:
+        tmp.write_text(json.dumps(asdict(config), indent=1, sort_keys=True) + "\n")
+
+
 def read_config(run: Path) -> dict[str, Any]:
     """config.json of an existing run, checked to be one of ours."""
     if not run.is_dir():
@@ -58,6 +65,42 @@ def read_config(run: Path) -> dict[str, Any]:
     if not isinstance(config, dict) or "algo" not in config:
         raise RunDirError(f"--resume {run}: config.json is not a tbench training config")
     return config
+
+
+C = TypeVar("C")
+
+
+def config_from_json(run: Path, raw: dict[str, Any], cls: type[C]) -> C:
+    """The ``cls`` config that config.json holds, each value checked against the field's default type.
+
+    Keys the config class does not know (written by other versions) are ignored.
+    """
+    values = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in raw:
+            continue
+        value = raw[f.name]
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        expected: tuple[type, ...] = (int, float) if isinstance(default, float) else (type(default),)
+        if default is None or (isinstance(value, expected) and not (isinstance(value, bool) and expected != (bool,))):
+            values[f.name] = value
+        else:
+            kind = " or ".join(t.__name__ for t in expected)
+            raise RunDirError(f"--resume {run}: config.json {f.name} must be {kind}, got {value!r}")
+    return cls(**values)
+
+
+def checkpoint_step(run: Path) -> int:
+    """The env step of ``run``'s checkpoint (one-line error if it is missing or unreadable)."""
+    import torch
+
+    path = run / "checkpoint" / "state.pt"
+    if not path.is_file():
+        raise RunDirError(f"--resume {run}: no checkpoint yet; start it again with --out")
+    try:
+        return int(torch.load(path, weights_only=False)["step"])
+    except Exception as err:  # a truncated or foreign file: pickle, zip and key errors alike
+        raise RunDirError(f"--resume {run}: checkpoint/state.pt is unreadable ({type(err).__name__})") from None
 
 
 class Curve:

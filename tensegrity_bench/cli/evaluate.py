@@ -59,15 +59,26 @@ def eval_cmd(
         Path | None,
         typer.Option(help="Run every cell on this MJCF (its .graph.json beside it) instead of the suite's robot."),
     ] = None,
+    any_task: Annotated[
+        bool, typer.Option("--any-task", help="Score a policy on cells of a task other than the one it was trained on.")
+    ] = False,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing results file.")] = False,
 ) -> None:
-    """Score policy files on a fixed suite; writes a results JSON and prints a summary table."""
+    """Score policy files on a fixed suite; writes a results JSON and prints a summary table.
+
+    POLICY plays every cell that no --policy TASK=FILE names; where its metadata names another task
+    than such a cell's (and not "any", a policy made for every primitive), it is refused (a tracking
+    policy on turning cells scores nothing a board should pool) unless --any-task.
+    The default results name is the suite and the policy's run name (its metadata ``name``), and an
+    existing results file is kept unless --overwrite.
+    """
     from dataclasses import replace
 
     from tensegrity_bench.evaluation.evaluate import evaluate
     from tensegrity_bench.evaluation.results import write_results
     from tensegrity_bench.evaluation.suites import get_suite
     from tensegrity_bench.evaluation.suites import quick as quick_suite
-    from tensegrity_bench.policy import Policy, PolicyError
+    from tensegrity_bench.policy import ANY_TASK, Policy, PolicyError
 
     if suite.removesuffix("-v0") == "hardware":
         raise UserError("the hardware suite runs on the robot: use `tbench hw eval` (with --twin for the digital twin)")
@@ -105,6 +116,14 @@ def eval_cmd(
     except PolicyError as err:
         raise UserError(str(err)) from None
     loaded = {t: loaded_by_path[p] for t, p in paths.items()}
+    explicit = {item.partition("=")[0].strip() for item in policies or []}
+    for cell_task in sorted(chosen.tasks() - explicit):  # --policy TASK=FILE says which cells a file plays
+        pol = loaded.get(cell_task)
+        if pol is not None and pol.meta.task not in (cell_task, ANY_TASK) and not any_task:
+            raise UserError(
+                f"{pol.path} was trained on {pol.meta.task} but would play the suite's {cell_task} cells: give "
+                f"--policy {cell_task}=FILE, --task {pol.meta.task} for its own cells, or --any-task to score it anyway"
+            )
     versions = {c.version for c in chosen.cells} - {None}
     notes = [  # a policy scored across task versions: allowed (a transfer), and said after the run
         f"note: {task} policy {pol.path} was trained on task version {pol.meta.version}; "
@@ -112,10 +131,13 @@ def eval_cmd(
         for task, pol in sorted(loaded.items())
         if versions and pol.meta.version not in versions
     ]
-    name = (policy or next(iter(paths.values()))).stem
+    first = loaded_by_path[policy] if policy is not None else next(iter(loaded.values()))
+    name = first.meta.name or first.path.stem
     out = out or Path("results") / f"{chosen.name}-{name}{'-quick' if quick else ''}.json"
     if out.is_dir():
         raise UserError(f"--out {out} is a directory; give a file name")
+    if out.exists() and not overwrite:
+        raise UserError(f"{out} exists (results are never replaced silently): give --out FILE, or --overwrite")
     check_writable_dir(out.parent, "--out")
 
     total = sum(c.episodes * c.steps for c in chosen.cells)

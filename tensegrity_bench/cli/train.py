@@ -53,7 +53,9 @@ def train(
         Path | None,
         typer.Option(help="Train on this MJCF (its .graph.json beside it, from `tbench generate`) instead of --bars."),
     ] = None,
-    steps: Annotated[int, typer.Option(help="Env steps in total.")] = 100_000,
+    steps: Annotated[
+        int | None, typer.Option(help="Env steps in total (default 100000; with --resume, a new total for the run).")
+    ] = None,
     seed: Annotated[int, typer.Option(help="Seed of torch, numpy and every episode.")] = 0,
     out: Annotated[
         Path | None, typer.Option(help="Run directory (default runs/<algo>-<task>-<bars>bar-s<seed>).")
@@ -65,8 +67,9 @@ def train(
     ] = None,
     checkpoint_minutes: Annotated[float, typer.Option(help="Minutes between checkpoints.")] = 5.0,
     snapshot_every: Annotated[
-        int, typer.Option(help="Env steps between policy snapshots, RUN/snapshots/policy-STEP.pt (0: none).")
-    ] = 0,
+        int | None,
+        typer.Option(help="Env steps between policy snapshots, RUN/snapshots/policy-STEP.pt (default 0: none)."),
+    ] = None,
 ) -> None:
     """Train a reference baseline: curve.csv, checkpoints every few minutes, policy.pt at the end."""
     from tensegrity_bench.baselines import rundir
@@ -82,22 +85,37 @@ def train(
             raw = rundir.read_config(resume)
         except rundir.RunDirError as err:
             raise UserError(str(err)) from None
-        if not (resume / "checkpoint" / "state.pt").is_file():
-            raise UserError(f"--resume {resume}: no checkpoint yet; start it again with --out")
         cls = SACConfig if raw["algo"] in ("g-sac", "m-sac") else SB3Config
-        known = set(cls.__dataclass_fields__)
         raw.setdefault("version", 0)  # runs started before v1 trained on the v0 tasks
-        config = cls(**{k: v for k, v in raw.items() if k in known})
-        if threads is not None and threads != config.threads:
-            # Threads change speed, not what is learnt; config.json keeps the count the run started with.
-            typer.echo(f"resuming with {threads} torch threads (the run started with {config.threads})")
-            config = dataclasses.replace(config, threads=threads)
+        try:
+            config = rundir.config_from_json(resume, raw, cls)
+            done = rundir.checkpoint_step(resume)
+        except rundir.RunDirError as err:
+            raise UserError(str(err)) from None
+        changes: dict[str, int] = {}  # a new budget or snapshot interval is part of the run: config.json records it
+        if snapshot_every is not None and snapshot_every != config.snapshot_every:
+            if snapshot_every < 0:
+                raise UserError(f"--snapshot-every must be >= 0 (0: no snapshots), got {snapshot_every}")
+            changes["snapshot_every"] = snapshot_every
+        if steps is not None and steps != config.steps:
+            if steps <= done:
+                raise UserError(f"--steps {steps} with --resume {resume}: its checkpoint is at step {done} already")
+            changes["steps"] = steps
         run = resume
         if config.task not in TASKS:
             raise UserError(
                 f"--resume {resume}: its task {config.task!r} is not registered (a plugin's task needs the plugin:"
                 " install it, or set TBENCH_PLUGINS)"
             )
+        if changes:
+            if "steps" in changes:
+                typer.echo(f"extending {resume} from {config.steps} to {steps} env steps (checkpoint at {done})")
+            config = dataclasses.replace(config, **changes)
+            rundir.rewrite_config(resume, config)
+        if threads is not None and threads != config.threads:
+            # Threads change speed, not what is learnt; config.json keeps the count the run started with.
+            typer.echo(f"resuming with {threads} torch threads (the run started with {config.threads})")
+            config = dataclasses.replace(config, threads=threads)
     else:
         if algo not in ALGOS:
             raise UserError(f"--algo must be one of {', '.join(ALGOS)}, got {algo!r}")
@@ -107,8 +125,10 @@ def train(
             raise UserError(f"--layers must be 1, 2 or 3, got {layers}")
         if not 3 <= bars <= 12:
             raise UserError(f"--bars must be a whole number from 3 to 12, got {bars}")
+        steps = 100_000 if steps is None else steps
         if steps < 1:
             raise UserError(f"--steps must be >= 1, got {steps}")
+        snapshot_every = snapshot_every or 0
         if snapshot_every < 0:
             raise UserError(f"--snapshot-every must be >= 0 (0: no snapshots), got {snapshot_every}")
         if morphology is not None:
