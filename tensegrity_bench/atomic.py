@@ -8,13 +8,25 @@ new one, never half of one.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-_UMASK = os.umask(0)  # read once: mkstemp creates 0600 files, a plain open() would honour the umask
-os.umask(_UMASK)
+
+@functools.cache
+def _umask() -> int:
+    """The process umask (mkstemp creates 0600 files; a plain open() would honour the umask)."""
+    try:  # Linux states it without changing it
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except OSError:
+        pass
+    mask = os.umask(0)  # elsewhere: read by setting it, and put it straight back
+    os.umask(mask)
+    return mask
 
 
 @contextlib.contextmanager
@@ -29,7 +41,7 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = ".tmp") -> Iterator[
     os.close(fd)
     try:
         yield Path(tmp)
-        os.chmod(tmp, 0o666 & ~_UMASK)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -27,8 +27,7 @@ class TensegrityParallelEnv(ParallelEnv):
     metadata = {"name": "tbench_parallel_v0", "render_modes": ["rgb_array"]}  # noqa: RUF012 (pettingzoo's API)
 
     def __init__(self, task: str = "tracking", bars: int = 3, render_mode: str | None = None) -> None:
-        if task not in TASKS:
-            raise ValueError(f"unknown task {task!r}; known: {', '.join(sorted(TASKS))}")
+        TASKS.get_or_raise(task)
         self._env = make(task, bars=bars, obs_mode="flat", render_mode=render_mode)
         self.render_mode = render_mode
         inner = self._env.unwrapped

@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from tensegrity_bench.registry import Registry
+
 if TYPE_CHECKING:
     from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
 
@@ -59,7 +61,7 @@ class Family:
     doc: str = field(default="")
 
 
-PERTURBATIONS: dict[str, Family] = {}
+PERTURBATIONS: Registry[Family] = Registry("perturbation")
 
 
 def register_perturbation(
@@ -68,10 +70,8 @@ def register_perturbation(
     """Decorator: register a factory ``level -> Perturbation`` under ``name`` with its benchmark levels."""
 
     def wrap(factory: Callable[[Any], Perturbation]) -> Callable[[Any], Perturbation]:
-        if name in PERTURBATIONS:
-            raise ValueError(f"perturbation {name!r} is already registered")
         doc = (factory.__doc__ or "").strip().splitlines()[0].replace("``", "") if factory.__doc__ else ""
-        PERTURBATIONS[name] = Family(name, factory, tuple(levels), unit, doc)
+        PERTURBATIONS.add(name, Family(name, factory, tuple(levels), unit, doc))
         return factory
 
     return wrap
@@ -79,9 +79,7 @@ def register_perturbation(
 
 def make_perturbation(name: str, level: Any) -> Perturbation:
     """Build a registered perturbation at ``level``."""
-    if name not in PERTURBATIONS:
-        raise ValueError(f"unknown perturbation {name!r}; known: {', '.join(sorted(PERTURBATIONS))}")
-    pert = PERTURBATIONS[name].factory(level)
+    pert = PERTURBATIONS.get_or_raise(name).factory(level)
     pert.name, pert.level = name, level
     return pert
 

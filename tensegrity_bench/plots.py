@@ -9,11 +9,8 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 SMOOTH = 10  # episodes in the moving average of a learning curve
 # One colour per reference algo in every figure; any other label takes C6, C7, ... in order of appearance.
@@ -30,7 +27,6 @@ def _save(fig: Any, out: Path) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(out, metadata={"Software": None})
-    plt.close(fig)
     return out
 
 
@@ -85,7 +81,8 @@ def learning_curves(runs: Sequence[Path], out: Path) -> Path:
         label = f"g-sac-{config['layers']}" if config["algo"] == "g-sac" else config["algo"]
         groups.setdefault((config["task"], label), []).append((steps, wall, ret))
     tasks = sorted({task for task, _ in groups})
-    fig, axes = plt.subplots(len(tasks), 2, figsize=(9, 3 * len(tasks)), squeeze=False)
+    fig = Figure(figsize=(9, 3 * len(tasks)))
+    axes = fig.subplots(len(tasks), 2, squeeze=False)
     colors = palette(label for _, label in groups)
     for (task, label), curves in groups.items():
         color = colors[label]
@@ -181,7 +178,8 @@ def tracking_and_turning(results: Sequence[dict[str, Any]], out: Path) -> Path:
     Several results of one algo are its seeds: their mean with the min-max over seeds (see
     :func:`seed_summary`); a single one is drawn with its 95 % interval over episodes.
     """
-    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.5))
+    fig = Figure(figsize=(9, 3.5))
+    a, b = fig.subplots(1, 2)
     dispersion = seed_summary(
         results, "rms_final_distance", lambda c: c["offset_deg"] if c["task"] == "tracking" else None
     )
@@ -217,7 +215,8 @@ def tracking_and_turning(results: Sequence[dict[str, Any]], out: Path) -> Path:
 def cross_morphology(results: dict[str, Any], out: Path) -> Path:
     """Paper Fig. 7: final positions in the target's frame (target at the origin) for 3, 4, 5 bars."""
     cells = [c for c in _cells(results) if c["task"] == "tracking"]
-    fig, axes = plt.subplots(1, len(cells), figsize=(3.2 * len(cells), 3.2), squeeze=False)
+    fig = Figure(figsize=(3.2 * len(cells), 3.2))
+    axes = fig.subplots(1, len(cells), squeeze=False)
     for ax, cell in zip(axes[0], cells, strict=True):
         along = [e["final_along"] for e in cell["per_episode"]]
         lateral = [e["final_lateral"] for e in cell["per_episode"]]
@@ -236,7 +235,8 @@ def robustness(results: Sequence[dict[str, Any]], out: Path) -> Path:
     Seeds of one algo are drawn as their mean with the min-max over seeds (see :func:`seed_summary`).
     """
     families = sorted({c["perturbation"] for res in results for c in _cells(res)})
-    fig, axes = plt.subplots(2, len(families), figsize=(3.2 * len(families), 6), squeeze=False)
+    fig = Figure(figsize=(3.2 * len(families), 6))
+    axes = fig.subplots(2, len(families), squeeze=False)
     rows = ((("tracking",), "approach"), (("turn-ccw", "turn-cw"), "yaw_rate_deg_s"))
     titles = []
     for row, (tasks, metric) in enumerate(rows):
@@ -271,7 +271,8 @@ def robustness(results: Sequence[dict[str, Any]], out: Path) -> Path:
 def trajectories(results: dict[str, Any], out: Path) -> Path:
     """Paper Fig. 6: CoM paths of the composed infinity, spiral and flower runs over their waypoints."""
     cells = _cells(results)
-    fig, axes = plt.subplots(1, len(cells), figsize=(3.4 * len(cells), 3.4), squeeze=False)
+    fig = Figure(figsize=(3.4 * len(cells), 3.4))
+    axes = fig.subplots(1, len(cells), squeeze=False)
     for ax, cell in zip(axes[0], cells, strict=True):
         for k, ep in enumerate(cell["per_episode"]):
             path = np.asarray(ep["path"])

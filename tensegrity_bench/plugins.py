@@ -5,8 +5,10 @@ Declare the module in the entry-point group ``tensegrity_bench.plugins`` of your
     [project.entry-points."tensegrity_bench.plugins"]
     my_tasks = "my_package.tbench_plugin"
 
-and ``import tensegrity_bench`` imports it, once per process, so its ``register_*`` calls run in
+and the first lookup in any tbench registry (tasks, perturbations, suites, codecs; see
+:mod:`tensegrity_bench.registry`) imports it, once per process, so its ``register_*`` calls run in
 every process that uses the suite: a ``tbench`` command, its eval workers, a Ray sweep's workers.
+``import tensegrity_bench`` alone imports no plugin.
 ``TBENCH_PLUGINS`` (comma-separated module names or ``.py`` files) adds modules without packaging
 them, e.g. ``TBENCH_PLUGINS=my_tasks.py tbench train --task my-task``; local worker processes
 inherit it (a remote Ray cluster's workers need the installed entry point). A plugin that fails

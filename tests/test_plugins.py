@@ -11,6 +11,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from tensegrity_bench.policy import Policy
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -138,3 +140,33 @@ def test_the_turn_probe_scales_only_the_yaw_term(tmp_path: Path) -> None:
     run = _python(PROBE_CHECK, [], tmp_path, TBENCH_PLUGINS=str(ROOT / "baselines" / "v0" / "turn_probe.py"))
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "ok"
+
+
+def test_import_is_light_and_side_effect_free() -> None:
+    """`import tensegrity_bench` and the results readers import neither MuJoCo, torch nor matplotlib."""
+    code = (
+        "import os, sys; before = dict(os.environ); mask = os.umask(0o022); os.umask(mask)\n"
+        "import tensegrity_bench, tensegrity_bench.leaderboard, tensegrity_bench.evaluation.results\n"
+        "heavy = [m for m in ('mujoco', 'torch', 'matplotlib', 'numba') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+        "assert 'tensegrity_bench.plugins' not in sys.modules, 'plugins load on first registry lookup'\n"
+        "assert dict(os.environ) == before and os.umask(mask) == mask, 'no import-time side effects'\n"
+        "from tensegrity_bench.envs import TASKS\n"
+        "assert 'tracking' in TASKS and 'tensegrity_bench.plugins' in sys.modules\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "TBENCH_PLUGINS")}
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=False)
+    assert result.returncode == 0, result.stderr
+
+
+def test_registries_share_one_unknown_name_error() -> None:
+    from tensegrity_bench.envs import TASKS
+    from tensegrity_bench.evaluation.suites import SUITES
+    from tensegrity_bench.hardware.codec import CODECS
+    from tensegrity_bench.perturbations import PERTURBATIONS
+
+    for registry, kind in ((TASKS, "task"), (SUITES, "suite"), (CODECS, "codec"), (PERTURBATIONS, "perturbation")):
+        with pytest.raises(ValueError, match=rf"^unknown {kind} 'nope'; known: "):
+            registry.get_or_raise("nope")
+    with pytest.raises(ValueError, match="already registered"):
+        CODECS.add("mit", object)

@@ -21,9 +21,9 @@ import time
 from dataclasses import dataclass
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 
+from tensegrity_bench._mujoco import mujoco
 from tensegrity_bench.envs.robot import TorqueSpeedLimit
 
 BLOCK = 10  # control steps per timed block (~4 ms of physics at 3 bars)

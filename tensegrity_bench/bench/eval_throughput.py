@@ -20,10 +20,10 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import torch
 
+from tensegrity_bench._mujoco import mujoco
 from tensegrity_bench.envs.robot import Robot, TorqueSpeedLimit
 from tensegrity_bench.evaluation.evaluate import evaluate
 from tensegrity_bench.evaluation.suites import get_suite

@@ -31,9 +31,9 @@ def view(model: Annotated[str, typer.Argument(help="prismN (or N), e.g. prism5."
     bars = _bars_of(model)
     if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
         raise UserError("no display found (DISPLAY is unset): `tbench rollout` writes a video instead")
-    import mujoco
     import mujoco.viewer
 
+    from tensegrity_bench._mujoco import mujoco
     from tensegrity_bench.morphology import load_morphology
 
     m = mujoco.MjModel.from_xml_string(load_morphology(bars).xml)

@@ -11,8 +11,9 @@ from typing import Any
 import gymnasium as gym
 from gymnasium.envs.registration import EnvSpec
 
+from tensegrity_bench.envs import tasks_v1 as _tasks_v1  # noqa: F401  (registers the v1 tasks)
 from tensegrity_bench.envs.tasks import TASKS, Task, register_task, task_versions
-from tensegrity_bench.envs.tensegrity_env import EPISODE_STEPS, LATEST_VERSION, TensegrityEnv
+from tensegrity_bench.envs.versions import EPISODE_STEPS, LATEST_VERSION
 
 # id -> (task, version, time limit in control steps)
 ENV_SPECS: dict[str, tuple[str, int, int]] = {
@@ -41,6 +42,15 @@ __all__ = [
     "register_envs",
     "register_task",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """``TensegrityEnv`` on first use: importing the ids does not import MuJoCo."""
+    if name == "TensegrityEnv":
+        from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
+
+        return TensegrityEnv
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def register_envs() -> None:
@@ -73,8 +83,7 @@ def make(task: str, version: int | None = None, **kwargs: Any) -> gym.Env:
     Raises:
         ValueError: no task of that name or version is registered.
     """
-    if task not in TASKS:
-        raise ValueError(f"unknown task {task!r}; known: {', '.join(sorted(TASKS))}")
+    TASKS.get_or_raise(task)
     versions = task_versions(task)
     version = versions[-1] if version is None else version
     if version not in versions:

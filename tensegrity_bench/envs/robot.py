@@ -23,9 +23,9 @@ import copy
 import functools
 import math
 
-import mujoco
 import numpy as np
 
+from tensegrity_bench._mujoco import mujoco
 from tensegrity_bench.generator.pose import yaw_matrix
 from tensegrity_bench.morphology import LoadedMorphology
 

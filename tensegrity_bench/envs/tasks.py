@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from tensegrity_bench.registry import Registry, ensure_plugins
+
 LAMBDA_1 = 50.0  # tracking progress weight (paper Sec. IV-C)
 LAMBDA_2 = 50.0  # tracking distance weight (paper Sec. IV-C)
 LAMBDA_TURN = 50.0  # turning drift weight (paper Sec. IV-C)
@@ -73,7 +75,7 @@ class Task:
 
 
 TaskFactory = Callable[..., Task]
-TASKS: dict[str, TaskFactory] = {}  # name -> factory of the task's latest version
+TASKS: Registry[TaskFactory] = Registry("task")  # name -> factory of the task's latest version
 TASK_VERSIONS: dict[tuple[str, int], TaskFactory] = {}  # (name, version) -> factory
 
 
@@ -97,6 +99,7 @@ def register_task(name: str, version: int = 0) -> Callable[[TaskFactory], TaskFa
 
 def task_versions(name: str) -> list[int]:
     """Registered versions of task ``name``, oldest first."""
+    ensure_plugins()
     return sorted(v for n, v in TASK_VERSIONS if n == name)
 
 
@@ -106,8 +109,7 @@ def make_task(name: str, version: int | None = None, **kwargs: Any) -> Task:
     Raises:
         ValueError: no such task or version, or a keyword the task does not take.
     """
-    if name not in TASKS:
-        raise ValueError(f"unknown task {name!r}; known: {', '.join(sorted(TASKS))}")
+    TASKS.get_or_raise(name)
     versions = task_versions(name)
     version = versions[-1] if version is None else version
     if version not in versions:

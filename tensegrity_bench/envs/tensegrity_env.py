@@ -35,7 +35,6 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -45,32 +44,20 @@ from gymnasium import spaces
 from tensegrity_bench.envs import tasks_v1 as _tasks_v1  # noqa: F401  (registers the v1 tasks)
 from tensegrity_bench.envs.robot import Robot, heading
 from tensegrity_bench.envs.tasks import TASK_DIM, Task, make_task, task_versions
+from tensegrity_bench.envs.versions import (  # noqa: F401  (their old import path)
+    ENV_VERSIONS,
+    EPISODE_STEPS,
+    LATEST_VERSION,
+    RESET_SETTLE_STEPS,
+    EnvVersion,
+)
 from tensegrity_bench.generator.graph import EDGE_TYPES, edge_arrays
 from tensegrity_bench.morphology import load_morphology, load_morphology_file
 from tensegrity_bench.perturbations import Perturbation, parse_perturbations
 
-EPISODE_STEPS = 500  # v0: 10 s at 50 Hz (our choice; the paper does not state its episode length)
-RESET_SETTLE_STEPS = 5  # v0: control steps at nominal commands after placing the robot
 BLOW_UP_SPEED = 500.0  # m/s or rad/s: beyond any real motion (a rod spinning on its axis downhill stays under it)
 NODE_DIM = 6 + TASK_DIM
 EDGE_DIM = 1 + len(EDGE_TYPES)
-
-
-@dataclass(frozen=True)
-class EnvVersion:
-    """What an env version fixes beside its task's reward: physics, heading and reset."""
-
-    physics: str  # the generator's physics variant (``generators/prism.toml``)
-    heading_sign: float  # +1: v0's forward; -1: the authors' (v0's + pi)
-    reset_steps: int  # control steps the reset holds its commands before the first observation
-    reset_command_std: float  # m, std of the held commands around nominal (0: nominal)
-
-
-ENV_VERSIONS = {
-    0: EnvVersion("v0", 1.0, RESET_SETTLE_STEPS, 0.0),
-    1: EnvVersion("v1", -1.0, 50, 0.2),  # 1 s of clip(N(nominal, 0.2 m)) (authors' code, docs/versions.md row 9)
-}
-LATEST_VERSION = max(ENV_VERSIONS)
 
 
 def observation_space(obs_mode: str, n_caps: int, n_edges: int) -> spaces.Space:
@@ -311,7 +298,7 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
-            import mujoco
+            from tensegrity_bench._mujoco import mujoco
 
             self._renderer = mujoco.Renderer(self.robot.model, height=self._size[1], width=self._size[0])
         self._renderer.update_scene(self.robot.data, camera="track")

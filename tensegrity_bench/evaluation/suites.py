@@ -18,8 +18,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
-from tensegrity_bench.envs.tensegrity_env import EPISODE_STEPS
+from tensegrity_bench.envs.versions import EPISODE_STEPS
 from tensegrity_bench.perturbations import PERTURBATIONS
+from tensegrity_bench.registry import Registry
 
 TASKS = ("tracking", "turn-ccw", "turn-cw")
 TRACKING_OFFSETS_DEG = (-30.0, -15.0, 0.0, 15.0, 30.0)  # waypoint offsets of the nominal suite (paper Fig. 5a)
@@ -78,26 +79,21 @@ class Suite:
         return {c.task for c in self.cells} | (set(TASKS) if composed else set())
 
 
-SUITES: dict[str, Callable[[], Suite]] = {}
+SUITES: Registry[Callable[[], Suite]] = Registry("suite")
 
 
 def register_suite(name: str) -> Callable[[Callable[[], Suite]], Callable[[], Suite]]:
     """Decorator: register a function returning a Suite under ``name``."""
 
     def wrap(fn: Callable[[], Suite]) -> Callable[[], Suite]:
-        if name in SUITES:
-            raise ValueError(f"suite {name!r} is already registered")
-        SUITES[name] = fn
-        return fn
+        return SUITES.add(name, fn)
 
     return wrap
 
 
 def get_suite(name: str) -> Suite:
     """A registered suite by name."""
-    if name not in SUITES:
-        raise ValueError(f"unknown suite {name!r}; known: {', '.join(sorted(SUITES))}")
-    return SUITES[name]()
+    return SUITES.get_or_raise(name)()
 
 
 def quick(suite: Suite) -> Suite:

@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import mujoco
 import numpy as np
 
+from tensegrity_bench._mujoco import mujoco
 from tensegrity_bench.atomic import atomic_path
 from tensegrity_bench.generator.formfind import (
     ACTIVE,

@@ -17,9 +17,9 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 
-import mujoco
 import numpy as np
 
+from tensegrity_bench._mujoco import mujoco
 from tensegrity_bench.generator.formfind import (
     ACTIVE,
     PASSIVE,

@@ -5,12 +5,9 @@ from __future__ import annotations
 import io
 from typing import TYPE_CHECKING
 
-import matplotlib
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
-import mujoco
-
+from tensegrity_bench._mujoco import mujoco
 from tensegrity_bench.generator.formfind import ACTIVE, PASSIVE, ROD
 
 if TYPE_CHECKING:
@@ -33,7 +30,7 @@ def preview_png(morph: Morphology) -> bytes:
     mujoco.mj_forward(model, data)
     caps = cap_positions(model, data)
 
-    fig = plt.figure(figsize=(5, 4), dpi=100)
+    fig = Figure(figsize=(5, 4), dpi=100)
     ax = fig.add_subplot(projection="3d")
     for m in morph.form.members:
         seg = caps[[m.a, m.b]]
@@ -57,5 +54,4 @@ def preview_png(morph: Morphology) -> bytes:
     )
     buf = io.BytesIO()
     fig.savefig(buf, format="png", metadata={"Software": None})
-    plt.close(fig)
     return buf.getvalue()

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import can
 
+from tensegrity_bench.registry import Registry
+
 
 @dataclass(frozen=True)
 class MITRanges:
@@ -145,11 +147,10 @@ class MITCodec(Codec):
         )
 
 
-CODECS: dict[str, Callable[..., Codec]] = {"mit": MITCodec}
+CODECS: Registry[Callable[..., Codec]] = Registry("codec")
+CODECS.add("mit", MITCodec)
 
 
 def register_codec(name: str, factory: Callable[..., Codec]) -> None:
     """Add a vendor codec under ``name`` (config ``[codec] name = ...``)."""
-    if name in CODECS:
-        raise ValueError(f"codec {name!r} is already registered")
-    CODECS[name] = factory
+    CODECS.add(name, factory)

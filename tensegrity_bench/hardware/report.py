@@ -53,10 +53,7 @@ def simulate(policy: Policy, task: str, seconds: float, episodes: int, seed: int
 
 def report(hw_results: dict[str, Any], figure: Path, episodes: int = 5) -> dict[str, Any]:
     """Compare a hardware results dict with simulation; writes ``figure`` (PNG) and returns the numbers."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     cell = hw_results["cells"][0]
     policy = Policy(hw_results["policy"]["path"])
@@ -65,7 +62,8 @@ def report(hw_results: dict[str, Any], figure: Path, episodes: int = 5) -> dict[
     hw = _figures(hw_path, seconds, cell["yaw_start"], cell["yaw_end"])
     sim = simulate(policy, cell["task"], seconds, episodes)
     sim_mean = {k: float(np.mean([s[k] for s in sim])) for k in ("forward_speed_m_s", "yaw_rate_deg_s", "com_drift_m")}
-    fig, ax = plt.subplots(figsize=(5, 4), dpi=100)
+    fig = Figure(figsize=(5, 4), dpi=100)
+    ax = fig.subplots()
     for k, s in enumerate(sim):
         ax.plot(s["path"][:, 0], s["path"][:, 1], color="#2050d6", alpha=0.5, label="simulation" if k == 0 else None)
     rel = _start_frame(hw_path, cell["yaw_start"])
@@ -79,5 +77,4 @@ def report(hw_results: dict[str, Any], figure: Path, episodes: int = 5) -> dict[
     ax.legend()
     figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(figure, metadata={"Software": None})
-    plt.close(fig)
     return {"hardware": hw, "simulation": sim_mean, "episodes": episodes, "figure": str(figure)}

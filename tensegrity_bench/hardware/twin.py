@@ -14,9 +14,9 @@ import threading
 import time
 
 import can
-import mujoco
 import numpy as np
 
+from tensegrity_bench._mujoco import mujoco
 from tensegrity_bench.envs.robot import Robot
 from tensegrity_bench.hardware.bus import open_bus
 from tensegrity_bench.hardware.codec import CODECS, MITCodec
