@@ -116,7 +116,9 @@ def verified_metrics(cell: dict[str, Any], index: int, seed: int, source: str) -
     if not episodes:
         raise LeaderboardError(f"{source}: cell {cell.get('key')!r} has no per-episode values to check it by")
     names = [m for m in cell.get("metrics", {}) if SOURCE.get(m, m) in episodes[0]]
-    values = {SOURCE.get(m, m): [float(e[SOURCE.get(m, m)]) for e in episodes] for m in names}
+    values: dict[str, Sequence[float]] = {
+        SOURCE.get(m, m): [float(e[SOURCE.get(m, m)]) for e in episodes] for m in names
+    }
     again = aggregate(values, seed + index)
     for metric in names:
         stated, got = cell["metrics"][metric], again[metric]
@@ -279,7 +281,7 @@ def iqm_with_ci(scores: np.ndarray, seed: int = 0) -> tuple[float, float, float]
 
 def ranking(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
     """Per algo: IQM over seeds x cells of each cell's best-normalized score, best first."""
-    cells: dict[tuple[str, str], dict[str, dict[str, float]]] = {}
+    cells: dict[tuple[str, str], dict[str, float]] = {}
     for r in rows:
         metric, sign = SCORE.get(r["task"], ("return", 1.0))
         if r["metric"].split("@")[0] != metric:

@@ -30,7 +30,7 @@ class TensegrityParallelEnv(ParallelEnv):
         TASKS.get_or_raise(task)
         self._env = make(task, bars=bars, obs_mode="flat", render_mode=render_mode)
         self.render_mode = render_mode
-        inner = self._env.unwrapped
+        inner: Any = self._env.unwrapped
         self._robot = inner.robot
         graph = inner.morphology.graph
         self.possible_agents = list(graph["actuators"])
@@ -79,7 +79,7 @@ class TensegrityParallelEnv(ParallelEnv):
         )
 
     def render(self) -> np.ndarray | None:
-        return self._env.render()
+        return self._env.render()  # type: ignore[return-value]  # rgb_array mode: one frame
 
     def close(self) -> None:
         self._env.close()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import functools
 import itertools
 import json
 from collections.abc import Callable, Iterable, Sequence
@@ -21,6 +22,11 @@ def palette(labels: Iterable[str]) -> dict[str, str]:
     """Legend label -> matplotlib colour: a reference algo's own (:data:`REFERENCE_COLORS`), else the next spare."""
     spare = (f"C{k}" for k in itertools.count(len(REFERENCE_COLORS)))
     return {label: REFERENCE_COLORS.get(label) or next(spare) for label in dict.fromkeys(labels)}
+
+
+def _family_key(cell: dict[str, Any], tasks: tuple[str, ...]) -> tuple[str, str, str] | None:
+    """(family, level, task) of a robustness cell of one of ``tasks``."""
+    return (cell["perturbation"], json.dumps(cell["level"]), cell["task"]) if cell["task"] in tasks else None
 
 
 def _save(fig: Any, out: Path) -> Path:
@@ -243,9 +249,7 @@ def robustness(results: Sequence[dict[str, Any]], out: Path) -> Path:
         summary = seed_summary(
             results,
             metric,
-            lambda c, tasks=tasks: (
-                (c["perturbation"], json.dumps(c["level"]), c["task"]) if c["task"] in tasks else None
-            ),
+            functools.partial(_family_key, tasks=tasks),
         )
         titles.append(_bars_title(summary))
         colors = palette(summary)

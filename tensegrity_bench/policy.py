@@ -191,7 +191,7 @@ def save_policy(
 class _SB3Deterministic(torch.nn.Module):
     """A Stable-Baselines3 policy's deterministic action, clamped to [-1, 1]."""
 
-    def __init__(self, policy: torch.nn.Module) -> None:
+    def __init__(self, policy: Any) -> None:
         super().__init__()
         self.policy = policy
 

@@ -88,7 +88,7 @@ def load_sweep(path: Path) -> Sweep:
             raise SweepError(f"sweep.{key} must be a non-empty list of {kind.__name__}")
         bad = [v for v in values if allowed is not None and v not in allowed]
         if bad:
-            raise SweepError(f"sweep.{key} has {bad[0]!r}; allowed: {', '.join(map(str, allowed))}")
+            raise SweepError(f"sweep.{key} has {bad[0]!r}; allowed: {', '.join(map(str, allowed or ()))}")
         return values
 
     algos, tasks = listed("algos", ALGOS), listed("tasks", TASKS)
@@ -147,7 +147,7 @@ def run_train(job: TrainJob, threads: int = 2) -> str:
     if (job.run / "policy.pt").is_file():
         return f"done    {job.name}"
     resume = (job.run / "checkpoint" / "state.pt").is_file()
-    common = {
+    common: dict[str, Any] = {
         "task": job.task,
         "version": job.version,
         "bars": job.bars,
@@ -222,7 +222,7 @@ def execute(
     try:
         train = ray.remote(num_cpus=threads)(run_train)
         evaluate_remote = ray.remote(num_cpus=1)(run_eval)
-        for line in ray.get([train.remote(job, threads) for job in sweep.train]):
+        for line in ray.get([train.remote(job, threads) for job in sweep.train]):  # type: ignore[call-arg]
             on_done(line)
         for line in ray.get([evaluate_remote.remote(job) for job in sweep.evals]):
             on_done(line)

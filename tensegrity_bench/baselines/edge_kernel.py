@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
+njit: Any
 try:
     from numba import njit
 except ImportError:  # the torch path still works; ``available()`` says which one runs

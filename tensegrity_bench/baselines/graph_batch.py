@@ -16,6 +16,9 @@ from tensegrity_bench.envs.tasks import TASK_DIM
 class GraphFeaturizer(nn.Module):
     """Flat observations [B, 6V + 2] -> (nodes [B, V, 8], edges [B, E, 4]) for one morphology's graph."""
 
+    edge_index: torch.Tensor
+    onehot: torch.Tensor
+
     def __init__(self, edge_index: torch.Tensor, edge_type: torch.Tensor, n_types: int = 3) -> None:
         super().__init__()
         self.register_buffer("edge_index", edge_index.long())

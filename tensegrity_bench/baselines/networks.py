@@ -116,7 +116,9 @@ class GraphActor(nn.Module):
         if layers < 1:
             raise ValueError(f"layers must be >= 1, got {layers}")
         dims = [NODE_DIM] + [hidden] * layers
-        self.layers = nn.ModuleList(MessageLayer(dims[k], EDGE_DIM, hidden) for k in range(layers))
+        self.layers: list[MessageLayer] = nn.ModuleList(  # type: ignore[assignment]  # a list to mypy
+            MessageLayer(dims[k], EDGE_DIM, hidden) for k in range(layers)
+        )
         self.head1 = nn.Linear(2 * hidden + EDGE_DIM, hidden)
         self.head2 = nn.Linear(hidden, 2)
         self.hidden = hidden

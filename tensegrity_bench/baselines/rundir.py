@@ -15,7 +15,7 @@ import json
 import shutil
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 from tensegrity_bench.atomic import atomic_path
 
@@ -67,10 +67,7 @@ def read_config(run: Path) -> dict[str, Any]:
     return config
 
 
-C = TypeVar("C")
-
-
-def config_from_json(run: Path, raw: dict[str, Any], cls: type[C]) -> C:
+def config_from_json(run: Path, raw: dict[str, Any], cls: Any) -> Any:
     """The ``cls`` config that config.json holds, each value checked against the field's default type.
 
     Keys the config class does not know (written by other versions) are ignored.
@@ -80,7 +77,7 @@ def config_from_json(run: Path, raw: dict[str, Any], cls: type[C]) -> C:
         if f.name not in raw:
             continue
         value = raw[f.name]
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc,operator]
         expected: tuple[type, ...] = (int, float) if isinstance(default, float) else (type(default),)
         if default is None or (isinstance(value, expected) and not (isinstance(value, bool) and expected != (bool,))):
             values[f.name] = value

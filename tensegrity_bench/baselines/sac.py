@@ -108,10 +108,10 @@ class SACAgent:
         edits to the source during a long run cannot break the export at its end.
         """
         if self._policy_module is None:
-            if self.config.algo == "g-sac":
-                module: nn.Module = ExportedGraphPolicy(self.actor.actor)
-            else:
-                module = ExportedFlatPolicy(self.actor)
+            actor: Any = self.actor
+            module: nn.Module = (
+                ExportedGraphPolicy(actor.actor) if self.config.algo == "g-sac" else ExportedFlatPolicy(actor)
+            )
             self._policy_module = torch.jit.script(module.eval())
         return self._policy_module
 
@@ -163,7 +163,7 @@ class SACAgent:
         self.opt_alpha.step()
 
         with torch.no_grad():
-            torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)
+            torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)  # type: ignore[arg-type]
         return {"loss_q": loss_q.detach(), "loss_pi": loss_pi.detach(), "alpha": alpha}
 
     def state_dict(self) -> dict[str, Any]:
@@ -228,6 +228,11 @@ def export(agent: SACAgent, path: Path, name: str, morphology: str = "") -> Path
     return save_policy(agent.policy_module(), path, meta)
 
 
+def _dims(env: Any) -> tuple[int, int]:
+    """(observation, action) sizes of a flat env, for its replay buffer."""
+    return int(np.prod(env.observation_space.shape)), int(env.action_space.shape[0])
+
+
 def _episode_seed(seed: int, episode: int, stream: int = 0) -> int:
     return int(np.random.SeedSequence([seed, stream, episode]).generate_state(1)[0])
 
@@ -249,10 +254,8 @@ def train(
     eval_env = make(config.task, config.version, **where, **config.task_kwargs)
     agent = SACAgent(config, env)
     agent.policy_module()  # scripted now: fails before training, immune to source edits during the run
-    digest = env.unwrapped.morphology.digest
-    buffer = ReplayBuffer(
-        min(config.buffer_size, config.steps), *env.observation_space.shape, env.action_space.shape[0]
-    )
+    digest = env.unwrapped.morphology.digest  # type: ignore[attr-defined]
+    buffer = ReplayBuffer(min(config.buffer_size, config.steps), *_dims(env))
     rng = np.random.default_rng(config.seed)
     step = episode = 0
     wall_offset = 0.0
@@ -268,7 +271,7 @@ def train(
     start = time.perf_counter()
     last_checkpoint = start
     obs, _ = env.reset(seed=_episode_seed(config.seed, episode))
-    ep_return, ep_len, recent = 0.0, 0, []
+    ep_return, ep_len, recent = 0.0, 0, list[float]()
     losses: dict[str, torch.Tensor] = {}
     sps_mark, sps_step = start, step
     while step < config.steps:
@@ -277,7 +280,7 @@ def train(
         else:
             action = agent.act(obs, deterministic=False)
         next_obs, reward, terminated, truncated, _ = env.step(action)
-        buffer.add(obs, action, reward, next_obs, terminated)
+        buffer.add(obs, action, float(reward), next_obs, terminated)
         obs = next_obs
         ep_return += float(reward)
         ep_len += 1

@@ -55,7 +55,12 @@ def _make_model(config: SB3Config, env: gym.Env) -> Any:
     from stable_baselines3 import PPO, TD3
 
     net = [config.hidden, config.hidden]
-    common = {"learning_rate": config.lr, "gamma": config.gamma, "batch_size": config.batch_size, "seed": config.seed}
+    common: dict[str, Any] = {
+        "learning_rate": config.lr,
+        "gamma": config.gamma,
+        "batch_size": config.batch_size,
+        "seed": config.seed,
+    }
     if config.algo == "ppo":
         return PPO("MlpPolicy", env, n_steps=config.n_steps, policy_kwargs={"net_arch": net}, verbose=0, **common)
     return TD3(
@@ -81,7 +86,7 @@ def train_sb3(config: SB3Config, run: Path, resume: bool = False, on_progress: A
     where = {"bars": config.bars, "morphology": config.morphology}
     env = make(config.task, config.version, **where, **config.task_kwargs)
     eval_env = make(config.task, config.version, **where, **config.task_kwargs)
-    cls = PPO if config.algo == "ppo" else TD3
+    cls: Any = PPO if config.algo == "ppo" else TD3
     ckpt = run / "checkpoint"
     if resume:
         model = cls.load(ckpt / "model.zip", env=env)
@@ -93,7 +98,7 @@ def train_sb3(config: SB3Config, run: Path, resume: bool = False, on_progress: A
         model = _make_model(config, env)
         done_steps, wall_offset, episode = 0, 0.0, 0
     curve = rundir.Curve(run, resume_step=done_steps if resume else None)
-    digest = env.unwrapped.morphology.digest
+    digest = env.unwrapped.morphology.digest  # type: ignore[attr-defined]
     start = time.perf_counter()
 
     class Recorder(BaseCallback):

@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import statistics
 import time
+import typing
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -62,7 +63,7 @@ def measure(
     The env is TensegrityEnv itself, without the wrappers ``gymnasium.make`` adds (time limit, order
     enforcement, checker): those are Gymnasium's code, a few microseconds a step.
     """
-    env = gym.make(env_id, bars=bars, obs_mode=obs_mode, max_episode_steps=steps + 1).unwrapped
+    env: typing.Any = gym.make(env_id, bars=bars, obs_mode=obs_mode, max_episode_steps=steps + 1).unwrapped
     robot = env.robot
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, size=(steps, robot.n_act)).astype(np.float32)

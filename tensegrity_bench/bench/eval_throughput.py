@@ -19,6 +19,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -69,7 +70,7 @@ def _recording() -> Iterator[list[_Episode]]:
     current: dict[int, _Episode] = {}
     step, reset = Robot.step, Robot.reset
 
-    def recording_reset(self: Robot, *args: object, **kwargs: object) -> None:
+    def recording_reset(self: Robot, *args: Any, **kwargs: Any) -> None:
         current.pop(id(self), None)  # the next control step, settling included, starts an episode
         reset(self, *args, **kwargs)
 
@@ -130,7 +131,7 @@ def _replay(episodes: list[_Episode]) -> tuple[float, bool]:
         elapsed += time.perf_counter() - start
         if limit is not None:
             limit.release(model)
-        same = same and np.array_equal(data.qpos, e.final_qpos)
+        same = same and e.final_qpos is not None and np.array_equal(data.qpos, e.final_qpos)
     return elapsed, same
 
 

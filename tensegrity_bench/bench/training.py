@@ -23,7 +23,7 @@ import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 
 from tensegrity_bench.baselines.replay import ReplayBuffer
-from tensegrity_bench.baselines.sac import SACAgent, SACConfig, export
+from tensegrity_bench.baselines.sac import SACAgent, SACConfig, _dims, export
 from tensegrity_bench.bench import machine
 
 ENV_ID = "tbench/Tracking-v1"  # the default task; every side steps it
@@ -35,8 +35,9 @@ def _sac_steps_per_s(algo: str, steps: int, naive: bool = False, layers: int = 2
     env = gym.make(ENV_ID, bars=3)
     agent = SACAgent(SACConfig(algo=algo, layers=layers), env, naive=naive)
     if algo == "g-sac":
-        agent.actor.actor.fused &= fused
-    buffer = ReplayBuffer(WARMUP_STEPS + steps + 1, *env.observation_space.shape, env.action_space.shape[0])
+        actor: Any = agent.actor
+        actor.actor.fused &= fused
+    buffer = ReplayBuffer(WARMUP_STEPS + steps + 1, *_dims(env))
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=0)
 
@@ -45,7 +46,7 @@ def _sac_steps_per_s(algo: str, steps: int, naive: bool = False, layers: int = 2
         for _ in range(n):
             action = agent.act(obs, deterministic=False)
             next_obs, reward, terminated, truncated, _ = env.step(action)
-            buffer.add(obs, action, reward, next_obs, terminated)
+            buffer.add(obs, action, float(reward), next_obs, terminated)
             obs = env.reset()[0] if terminated or truncated else next_obs
             if buffer.size >= 256:
                 agent.update(buffer.sample(128, rng))
@@ -84,13 +85,13 @@ def _update_floor(steps: int) -> dict[str, float]:
     """One G-SAC-2 update's measured time against the time of its own matrix products alone."""
     env = gym.make(ENV_ID, bars=3)
     agent = SACAgent(SACConfig(algo="g-sac"), env)
-    buffer = ReplayBuffer(WARMUP_STEPS, *env.observation_space.shape, env.action_space.shape[0])
+    buffer = ReplayBuffer(WARMUP_STEPS, *_dims(env))
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=0)
     for _ in range(WARMUP_STEPS):
         action = env.action_space.sample()
         next_obs, reward, terminated, truncated, _ = env.step(action)
-        buffer.add(obs, action, reward, next_obs, terminated)
+        buffer.add(obs, action, float(reward), next_obs, terminated)
         obs = env.reset()[0] if terminated or truncated else next_obs
     batches = [buffer.sample(128, rng) for _ in range(steps)]
     for batch in batches[:20]:

@@ -124,7 +124,7 @@ def eval_cmd(
                 f"{pol.path} was trained on {pol.meta.task} but would play the suite's {cell_task} cells: give "
                 f"--policy {cell_task}=FILE, --task {pol.meta.task} for its own cells, or --any-task to score it anyway"
             )
-    versions = {c.version for c in chosen.cells} - {None}
+    versions = {c.version for c in chosen.cells if c.version is not None}
     notes = [  # a policy scored across task versions: allowed (a transfer), and said after the run
         f"note: {task} policy {pol.path} was trained on task version {pol.meta.version}; "
         f"suite {chosen.name} runs version {', '.join(map(str, sorted(versions)))}"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import re
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 import typer
@@ -81,9 +81,9 @@ def rollout(
     env = make(task, bars=bars, render_mode="rgb_array", width=width, height=height)
     env.reset(seed=seed)
     env.action_space.seed(seed)
-    robot = env.unwrapped.robot
+    robot = env.unwrapped.robot  # type: ignore[attr-defined]
     nominal = robot.action_for_lengths(robot.nominal_length)
-    frames = [env.render()]
+    frames: list[Any] = [env.render()]
     steps = round(seconds / robot.control_dt)
     for k in range(steps):
         action = env.action_space.sample() if policy == "random" else nominal

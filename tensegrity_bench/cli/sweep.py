@@ -37,8 +37,8 @@ def sweep_cmd(
                 else ("resume" if (job.run / "checkpoint" / "state.pt").is_file() else "start")
             )
             typer.echo(f"train {state:6s} {job.run}")
-        for job in sweep.evals:
-            typer.echo(f"eval  {'done' if job.out.is_file() else 'start':6s} {job.out}")
+        for ev in sweep.evals:
+            typer.echo(f"eval  {'done' if ev.out.is_file() else 'start':6s} {ev.out}")
         return
     try:
         execute(sweep, backend, workers, address, threads, on_done=typer.echo)

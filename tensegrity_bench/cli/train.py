@@ -88,7 +88,7 @@ def train(
         cls = SACConfig if raw["algo"] in ("g-sac", "m-sac") else SB3Config
         raw.setdefault("version", 0)  # runs started before v1 trained on the v0 tasks
         try:
-            config = rundir.config_from_json(resume, raw, cls)
+            config: SACConfig | SB3Config = rundir.config_from_json(resume, raw, cls)
             done = rundir.checkpoint_step(resume)
         except rundir.RunDirError as err:
             raise UserError(str(err)) from None
@@ -110,7 +110,7 @@ def train(
         if changes:
             if "steps" in changes:
                 typer.echo(f"extending {resume} from {config.steps} to {steps} env steps (checkpoint at {done})")
-            config = dataclasses.replace(config, **changes)
+            config = dataclasses.replace(config, **changes)  # type: ignore[arg-type]
             rundir.rewrite_config(resume, config)
         if threads is not None and threads != config.threads:
             # Threads change speed, not what is learnt; config.json keeps the count the run started with.
@@ -149,7 +149,7 @@ def train(
         tag = f"g-sac-{layers}" if algo == "g-sac" else algo
         run = out or Path("runs") / f"{tag}-{task}-{bars}bar-s{seed}"
         check_writable_dir(run, "--out")
-        common = {
+        common: dict[str, Any] = {
             "algo": algo,
             "task": task,
             "version": version,

@@ -226,6 +226,7 @@ class TensegrityEnv(gym.Env[Any, np.ndarray]):
     def _zero_obs(self) -> Any:
         if self.obs_mode == "flat":
             return np.zeros(self.observation_space.shape, dtype=np.float32)
+        assert isinstance(self.observation_space, spaces.Dict)
         return {k: np.zeros(s.shape, dtype=np.float32) for k, s in self.observation_space.spaces.items()}
 
     # --- gymnasium API -----------------------------------------------------------------------

@@ -96,7 +96,7 @@ def evaluate(
                 "morphology": morphologies[index],
                 "episodes": cell.episodes,
                 "steps": cell.steps,
-                "metrics": aggregate(values, seed + index),
+                "metrics": aggregate(dict(values), seed + index),
                 "flagged": [{"seed": ep["seed"], "flags": ep["flags"]} for ep in episodes if ep["flags"]],
                 "per_episode": [
                     {

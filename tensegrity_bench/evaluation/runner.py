@@ -93,7 +93,7 @@ class Episode:
         """Trajectory mode: point the tracking goal at the next waypoint and choose the primitive."""
         assert self.waypoints is not None
         waypoint = self.waypoints[self.next_waypoint]
-        self.env.task.set_goal(self.path[-1], waypoint)
+        self.env.task.set_goal(self.path[-1], waypoint)  # type: ignore[attr-defined]  # a Tracking task
         turning = self.primitive if self.primitive in TURN_SIGN else None
         self.primitive = trajectory.plan(self.path[-1], self.yaw, waypoint, turning)
 
@@ -148,6 +148,7 @@ class Episode:
             values["path_deviation"] = trajectory.path_deviation(path, reference)
             values["duration_s"] = seconds
         elif isinstance(self.env.task, Tracking):  # a user task subclassing a primitive gets its metrics
+            assert self.target is not None
             values.update(metrics.tracking_metrics(path, self.start, self.target))
         elif isinstance(self.env.task, Turning):
             sign = self.env.task.direction
@@ -157,7 +158,7 @@ class Episode:
             c, s = np.cos(-self.yaw0), np.sin(-self.yaw0)
             frame = np.array([[c, s], [-s, c]])
             out["path"] = np.round((path[::PATH_STRIDE] - self.start) @ frame, 3).tolist()
-            out["waypoints"] = trajectory.TRAJECTORIES[self.cell.trajectory].tolist()
+            out["waypoints"] = trajectory.TRAJECTORIES[str(self.cell.trajectory)].tolist()
         return out
 
 

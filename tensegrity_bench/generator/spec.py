@@ -177,7 +177,7 @@ def _coerce(name: str, raw: Any) -> Any:
         pass
     else:
         return raw
-    expected = {"int": "a whole number", "float": "a number"}.get(kind, "three comma-separated numbers")
+    expected = {"int": "a whole number", "float": "a number"}.get(str(kind), "three comma-separated numbers")
     raise SpecError(f"{name} must be {expected}, got {raw!r}")
 
 
@@ -206,7 +206,7 @@ def load_spec(family: str = "prism", overrides: dict[str, Any] | None = None, ph
         if key not in _FIELDS:
             raise SpecError(f"unknown spec key {key!r}; known keys: {', '.join(_FIELDS)}")
     merged: dict[str, Any] = dict(table)
-    if "bars" in (overrides or {}):
+    if overrides and "bars" in overrides:
         merged["bars"] = _coerce("bars", overrides["bars"])
     bars_key = str(merged.get("bars"))
     merged.update(by_bars.get(bars_key, {}))
