@@ -6,5 +6,5 @@ plot() {
   for input in "$@"; do
     if [ ! -e "$input" ]; then echo "not yet:   $out ($input)"; return 0; fi
   done
-  echo "plot:      $out"; "$TBENCH" plot "$kind" "$@" --out "$out" > /dev/null
+  echo "plot:      $out"; "$TBENCH" plot "$kind" "$@" --out "$out" --overwrite > /dev/null
 }

@@ -51,6 +51,12 @@ def _curve(run: Path) -> tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarra
     return config, s, w, r
 
 
+def _run_kind(config: dict[str, Any]) -> tuple[int, str, int]:
+    """What makes runs of one algo and task comparable: task version, task keywords, budget."""
+    kwargs = json.dumps(config.get("task_kwargs") or {}, sort_keys=True)
+    return int(config.get("version", 0)), kwargs, int(config["steps"])
+
+
 def seed_band(curves: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], points: int = 200) -> dict[str, np.ndarray]:
     """Mean and min-max band over seeds of (steps, wall, return) curves, on the steps all of them cover.
 
@@ -76,15 +82,29 @@ def seed_band(curves: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], point
 def learning_curves(runs: Sequence[Path], out: Path) -> Path:
     """Paper Fig. 4: episodic return against env steps and against wall-clock.
 
-    Runs of one algo on one task (seeds) are drawn as their mean with the min-max band over seeds;
-    a single run as its own line.
+    Runs are seeds of one line when they share algo, task, task version, task keywords and budget;
+    a line is their mean with the min-max band over seeds (a single run: its own line). Lines of one
+    algo that differ in budget or keywords say so in their label; two runs of one seed in a line are
+    refused.
     """
     groups: dict[tuple[str, str], list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
-    for run in runs:
-        config, steps, wall, ret = _curve(run)
+    seeds: dict[tuple[str, str], dict[int, Path]] = {}
+    configs = {run: _curve(run) for run in runs}
+    kinds: dict[tuple[str, str], set[tuple[Any, ...]]] = {}
+    for config, *_ in configs.values():
+        algo = f"g-sac-{config['layers']}" if config["algo"] == "g-sac" else config["algo"]
+        kinds.setdefault((config["task"], algo), set()).add(_run_kind(config))
+    for run, (config, steps, wall, ret) in configs.items():
         if len(steps) == 0:
             raise ValueError(f"{run} has no finished episode yet")
-        label = f"g-sac-{config['layers']}" if config["algo"] == "g-sac" else config["algo"]
+        algo = f"g-sac-{config['layers']}" if config["algo"] == "g-sac" else config["algo"]
+        label = algo
+        if len(kinds[(config["task"], algo)]) > 1:  # say what tells this line from the algo's others
+            version, kwargs, budget = _run_kind(config)
+            label += f" v{version} {budget // 1000}k" + "".join(f" {k}={v}" for k, v in json.loads(kwargs).items())
+        earlier = seeds.setdefault((config["task"], label), {}).setdefault(int(config["seed"]), run)
+        if earlier != run:
+            raise ValueError(f"{earlier} and {run} are both seed {config['seed']} of {label} on {config['task']}")
         groups.setdefault((config["task"], label), []).append((steps, wall, ret))
     tasks = sorted({task for task, _ in groups})
     fig = Figure(figsize=(9, 3 * len(tasks)))

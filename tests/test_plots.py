@@ -31,8 +31,19 @@ def test_every_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -
     assert _png(tmp_path / "c.png")
     seed1 = tmp_path / "seed1"  # a second seed of the same algo: drawn as a mean with a band
     shutil.copytree(run, seed1)
+    config = json.loads((seed1 / "config.json").read_text())
+    (seed1 / "config.json").write_text(json.dumps({**config, "seed": 1}))
     assert run_cli(["plot", "curves", str(run), str(seed1), "--out", str(tmp_path / "c2.png")], monkeypatch) == 0
     assert _png(tmp_path / "c2.png")
+    capsys.readouterr()
+    assert run_cli(["plot", "curves", str(run), str(seed1), "--out", str(tmp_path / "c2.png")], monkeypatch) == 2
+    assert "exists (figures are never replaced silently)" in capsys.readouterr().err
+    twin = tmp_path / "twin"  # the same seed again is not a second seed
+    shutil.copytree(run, twin)
+    assert run_cli(["plot", "curves", str(run), str(twin), "--out", str(tmp_path / "bad.png")], monkeypatch) == 2
+    assert "are both seed 0 of m-sac" in capsys.readouterr().err
+    (twin / "config.json").write_text(json.dumps({**config, "steps": 300_000}))  # a probe at another budget
+    assert run_cli(["plot", "curves", str(run), str(twin), "--out", str(tmp_path / "c3.png")], monkeypatch) == 0
     empty = tmp_path / "empty"  # a run killed before its first episode ended
     shutil.copytree(run, empty)
     header = (empty / "curve.csv").read_text().splitlines()[0]
@@ -74,6 +85,12 @@ def test_every_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -
     )
     assert run_cli(["plot", "robustness", str(robust), str(robust), "--out", str(tmp_path / "r.png")], monkeypatch) == 0
     assert _png(tmp_path / "r.png")
+    full = tmp_path / "full.json"  # a full-suite result beside a --quick one: not seeds of one bar
+    full.write_text(json.dumps({**json.loads(robust.read_text()), "quick": False}))
+    capsys.readouterr()
+    args = ["plot", "robustness", str(robust), str(full), "--out", str(tmp_path / "bad.png")]
+    assert run_cli(args, monkeypatch) == 2
+    assert "is a --quick smoke test and the other inputs are full suites" in capsys.readouterr().err
 
     capsys.readouterr()
     assert run_cli(["plot", "robustness", str(nominal), "--out", str(tmp_path / "bad.png")], monkeypatch) == 2

@@ -13,6 +13,23 @@ app = typer.Typer(help="Figures from runs and results (written to results/figure
 FIGURES = Path("results") / "figures"
 
 
+Overwrite = Annotated[bool, typer.Option(help="Replace an existing figure (committed ones are kept otherwise).")]
+
+
+def _writable(out: Path, overwrite: bool) -> None:
+    check_writable_dir(out.parent, "--out")
+    if out.exists() and not overwrite:
+        raise UserError(f"{out} exists (figures are never replaced silently): give --out FILE, or --overwrite")
+
+
+def _same_kind(paths: list[Path], data: list[dict]) -> None:
+    """Smoke tests (--quick) and full suites measure different things: one figure takes one kind."""
+    kinds = {bool(d.get("quick")) for d in data}
+    if len(kinds) > 1:
+        quick = next(p for p, d in zip(paths, data, strict=True) if d.get("quick"))
+        raise UserError(f"{quick} is a --quick smoke test and the other inputs are full suites: plot them apart")
+
+
 def _results(path: Path, suite: str | None = None) -> dict:
     from tensegrity_bench.evaluation.results import ResultsError, read_results
     from tensegrity_bench.evaluation.suites import suite_of
@@ -30,6 +47,7 @@ def _results(path: Path, suite: str | None = None) -> dict:
 def curves(
     runs: Annotated[list[Path], typer.Argument(help="Run directories (from `tbench train`).")],
     out: Annotated[Path, typer.Option(help="PNG to write.")] = FIGURES / "learning_curves.png",
+    overwrite: Overwrite = False,
 ) -> None:
     """Learning curves against env steps and wall-clock (paper Fig. 4)."""
     from tensegrity_bench.plots import learning_curves
@@ -37,7 +55,7 @@ def curves(
     for run in runs:
         if not (run / "config.json").is_file() or not (run / "curve.csv").is_file():
             raise UserError(f"{run} is not a run directory (needs config.json and curve.csv)")
-    check_writable_dir(out.parent, "--out")
+    _writable(out, overwrite)
     try:
         typer.echo(f"wrote {learning_curves(runs, out)}")
     except ValueError as err:  # a run with no episode yet, or seeds whose curves do not overlap
@@ -48,12 +66,14 @@ def curves(
 def nominal(
     results: Annotated[list[Path], typer.Argument(help="Nominal-suite results, one per policy.")],
     out: Annotated[Path, typer.Option(help="PNG to write.")] = FIGURES / "tracking_turning.png",
+    overwrite: Overwrite = False,
 ) -> None:
     """Tracking dispersion per waypoint offset and yaw rates (paper Fig. 5)."""
     from tensegrity_bench.plots import tracking_and_turning
 
     data = [_results(p, "nominal") for p in results]
-    check_writable_dir(out.parent, "--out")
+    _same_kind(results, data)
+    _writable(out, overwrite)
     typer.echo(f"wrote {tracking_and_turning(data, out)}")
 
 
@@ -61,12 +81,13 @@ def nominal(
 def cross(
     results: Annotated[Path, typer.Argument(help="A cross-morphology results file.")],
     out: Annotated[Path, typer.Option(help="PNG to write.")] = FIGURES / "cross_morphology.png",
+    overwrite: Overwrite = False,
 ) -> None:
     """Final positions around the target on 3, 4 and 5 bars (paper Fig. 7)."""
     from tensegrity_bench.plots import cross_morphology
 
     data = _results(results, "cross-morphology")
-    check_writable_dir(out.parent, "--out")
+    _writable(out, overwrite)
     typer.echo(f"wrote {cross_morphology(data, out)}")
 
 
@@ -74,17 +95,19 @@ def cross(
 def robust(
     results: Annotated[list[Path], typer.Argument(help="Robustness results, one per policy.")],
     out: Annotated[Path, typer.Option(help="PNG to write.")] = FIGURES / "robustness.png",
+    overwrite: Overwrite = False,
 ) -> None:
     """Tracking approach and yaw rate per perturbation family and level, per policy (paper Fig. 8)."""
     from tensegrity_bench.plots import robustness
 
     data = [_results(p, "robustness") for p in results]
+    _same_kind(results, data)
     for path, res in zip(results, data, strict=True):
         if any("approach" not in c["metrics"] for c in res["cells"] if c["task"] == "tracking"):
             raise UserError(
                 f"{path} has no tracking metric 'approach' (an older tbench wrote it): re-run `tbench eval` for it"
             )
-    check_writable_dir(out.parent, "--out")
+    _writable(out, overwrite)
     typer.echo(f"wrote {robustness(data, out)}")
 
 
@@ -92,10 +115,11 @@ def robust(
 def traj(
     results: Annotated[Path, typer.Argument(help="A trajectory results file.")],
     out: Annotated[Path, typer.Option(help="PNG to write.")] = FIGURES / "trajectories.png",
+    overwrite: Overwrite = False,
 ) -> None:
     """Composed infinity, spiral and flower runs over their waypoints (paper Fig. 6)."""
     from tensegrity_bench.plots import trajectories
 
     data = _results(results, "trajectory")
-    check_writable_dir(out.parent, "--out")
+    _writable(out, overwrite)
     typer.echo(f"wrote {trajectories(data, out)}")
