@@ -2,7 +2,12 @@
 
 Schema (one row per cell x metric of a submission):
     submission, algo, policy_sha256, train_steps, seed, task, bars, perturbation, level, metric,
-    mean, ci_low, ci_high, episodes, suite, suite_version, tbench_version, date
+    mean, ci_low, ci_high, episodes, suite, suite_version, tbench_version, date,
+    cpu, isa, os, python, packages
+The last five are the provenance of the results file (which machine and libraries made it: scores
+are bit-exact only on the same ones; "unknown" for results files made before provenance was
+recorded). Boards written before those columns existed are read as they are and gain the columns,
+empty for their old rows, at the next submit.
 
 A submission is validated against the current suite before anything is written: the results file
 must parse, name this suite at this version, hold every cell with the suite's episode count and
@@ -56,7 +61,13 @@ COLUMNS = (
     "suite_version",
     "tbench_version",
     "date",
+    "cpu",
+    "isa",
+    "os",
+    "python",
+    "packages",
 )
+PROVENANCE_COLUMNS = COLUMNS[-5:]
 # The per-cell score a suite is ranked by, per task (higher is better after the sign).
 SCORE = {
     "tracking": ("approach", 1.0),  # continuous: success within 0.3 m is 0 for most budgets
@@ -163,6 +174,7 @@ def rows_for(
         raise LeaderboardError(f"{source} lacks {len(missing)} cell(s) of the suite, e.g. {missing[0]!r}")
     sha = _submission_sha(results)
     algo = str(results["policy"].get("metadata", {}).get("algo", "unknown"))
+    made = provenance_columns(results)
     date = dt.date.today().isoformat()
     rows = []
     index_of = {c.get("key"): k for k, c in enumerate(results["cells"])}
@@ -201,9 +213,24 @@ def rows_for(
                     "suite_version": str(suite.version),
                     "tbench_version": __version__,
                     "date": date,
+                    **made,
                 }
             )
     return rows
+
+
+def provenance_columns(results: dict[str, Any]) -> dict[str, str]:
+    """The board's provenance columns of a results file ("unknown" where the file records none)."""
+    made = results.get("provenance") or {}
+    machine = made.get("machine") or {}
+    packages = made.get("packages") or {}
+    return {
+        "cpu": str(machine.get("cpu") or "unknown"),
+        "isa": " ".join(machine.get("isa") or []) or "unknown",
+        "os": str(made.get("os") or "unknown"),
+        "python": str(made.get("python") or "unknown"),
+        "packages": ";".join(f"{k}={v}" for k, v in sorted(packages.items()) if v) or "unknown",
+    }
 
 
 def read_board(path: Path) -> list[dict[str, str]]:
@@ -212,12 +239,15 @@ def read_board(path: Path) -> list[dict[str, str]]:
         return []
     text = path.read_text()
     reader = csv.DictReader(io.StringIO(text))
-    if tuple(reader.fieldnames or ()) != COLUMNS:
+    columns = tuple(reader.fieldnames or ())
+    if columns not in (COLUMNS, COLUMNS[: -len(PROVENANCE_COLUMNS)]):  # the latter: a board from before provenance
         raise LeaderboardError(f"{path} does not have the leaderboard columns; fix or move it before submitting")
     rows = []
     for line, row in enumerate(reader, start=2):
         if None in row or any(v is None for v in row.values()):
             raise LeaderboardError(f"{path} line {line} is corrupt (wrong number of fields)")
+        for column in PROVENANCE_COLUMNS:
+            row.setdefault(column, "")
         try:
             finite = all(math.isfinite(float(row[k])) for k in ("mean", "ci_low", "ci_high"))
         except ValueError:
@@ -301,5 +331,16 @@ def ranking(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
         keys = sorted(set.intersection(*(set(r) for r in runs)))
         matrix = np.array([[r[k] for k in keys] for r in runs])
         iqm, low, high = iqm_with_ci(matrix)
-        out.append({"algo": algo, "runs": len(runs), "cells": len(keys), "iqm": iqm, "ci_low": low, "ci_high": high})
+        names = sorted(sub for a, sub in cells if a == algo)
+        out.append(
+            {
+                "algo": algo,
+                "runs": len(runs),
+                "cells": len(keys),
+                "iqm": iqm,
+                "ci_low": low,
+                "ci_high": high,
+                "submissions": names,
+            }
+        )
     return sorted(out, key=lambda r: -r["iqm"])

@@ -165,14 +165,46 @@ def test_ranking_normalises_per_cell_and_orders_algos(tmp_path: Path, monkeypatc
         assert submit([str(res), "--name", f"r{k}", "--root", str(root)], monkeypatch, capsys)[0] == 0
     ranked = ranking(read_board(board_path(root, "nominal")))
     assert [r["algo"] for r in ranked] == ["g-sac-2", "m-sac"]
+    assert ranked[0]["submissions"] == ["r0", "r1"] and ranked[1]["submissions"] == ["r2", "r3"]
     assert ranked[0]["runs"] == 2 and ranked[0]["iqm"] == pytest.approx((0.9 + 0.8) / 2 / 0.9)
     assert run_cli(["leaderboard", "nominal", "--root", str(root)], monkeypatch) == 0
     out = capsys.readouterr().out
     assert "g-sac-2" in out and "n/a (1 seed)" not in out  # two seeds each: an interval
+    assert "r0, r1" in out  # a submitter sees their submission's name
     res = write(tmp_path, "td3.json", fake_results("nominal", "t0", "td3", 0.5))
     assert submit([str(res), "--name", "td3-0", "--root", str(root)], monkeypatch, capsys)[0] == 0
     assert run_cli(["leaderboard", "nominal", "--root", str(root)], monkeypatch) == 0
     assert "n/a (1 seed)" in capsys.readouterr().out  # over seeds, one seed has no interval
+
+
+def test_rows_carry_the_results_provenance_and_old_boards_still_read(tmp_path: Path, monkeypatch, capsys) -> None:
+    from tensegrity_bench.leaderboard import PROVENANCE_COLUMNS
+
+    root = tmp_path / "boards"
+    root.mkdir()
+    old_columns = COLUMNS[: -len(PROVENANCE_COLUMNS)]  # a board written before the provenance columns
+    old_row = dict.fromkeys(old_columns, "x") | {"mean": "0.5", "ci_low": "0.4", "ci_high": "0.6", "algo": "old"}
+    old_row |= {"submission": "old-0", "policy_sha256": "o1", "seed": "0"}
+    path = board_path(root, "nominal")
+    path.write_text(",".join(old_columns) + "\n" + ",".join(old_row[c] for c in old_columns) + "\n")
+    assert read_board(path)[0]["cpu"] == ""
+    made = {
+        "machine": {"cpu": "Some CPU", "cores": 2, "isa": ["avx2", "amx_tile"]},
+        "os": "Linux-x",
+        "python": "3.11.7",
+        "packages": {"mujoco": "4.0.1", "torch": "2.13.0+cpu"},
+    }
+    res = write(tmp_path, "p.json", {**fake_results("nominal", "p01"), "provenance": made})
+    assert submit([str(res), "--name", "with-prov", "--root", str(root)], monkeypatch, capsys)[0] == 0
+    rows = read_board(path)
+    assert path.read_text().splitlines()[0] == ",".join(COLUMNS)  # the board gained the columns
+    new = [r for r in rows if r["submission"] == "with-prov"]
+    assert {r["cpu"] for r in new} == {"Some CPU"} and new[0]["isa"] == "avx2 amx_tile"
+    assert new[0]["packages"] == "mujoco=4.0.1;torch=2.13.0+cpu" and new[0]["python"] == "3.11.7"
+    assert [r["cpu"] for r in rows if r["submission"] == "old-0"] == [""]
+    res = write(tmp_path, "q.json", fake_results("nominal", "q01"))  # made before provenance existed
+    assert submit([str(res), "--name", "no-prov", "--root", str(root)], monkeypatch, capsys)[0] == 0
+    assert {r["cpu"] for r in read_board(path) if r["submission"] == "no-prov"} == {"unknown"}
 
 
 def test_forged_summaries_and_failed_episodes_and_repeated_seeds(tmp_path: Path, monkeypatch, capsys) -> None:

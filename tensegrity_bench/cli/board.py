@@ -50,8 +50,8 @@ def leaderboard_cmd(
     except LeaderboardError as err:
         raise UserError(str(err)) from None
     table = Table(title=f"{suite}: best-normalized score (1 = best on the board per cell)")
-    for col in ("rank", "algo", "seeds", "cells", "IQM", "95 % CI"):
-        table.add_column(col, justify="right" if col not in ("algo",) else "left")
+    for col in ("rank", "algo", "seeds", "cells", "IQM", "95 % CI", "submissions"):
+        table.add_column(col, justify="right" if col not in ("algo", "submissions") else "left")
     for k, r in enumerate(ranking(rows), start=1):
         table.add_row(
             str(k),
@@ -60,5 +60,6 @@ def leaderboard_cmd(
             str(r["cells"]),
             f"{r['iqm']:.3f}",
             f"[{r['ci_low']:.3f}, {r['ci_high']:.3f}]" if r["runs"] > 1 else "n/a (1 seed)",
+            ", ".join(r["submissions"]),
         )
     Console().print(table)
