@@ -19,5 +19,6 @@ train_run() {
   fi
   mkdir -p "$keep"
   cp "$dir/config.json" "$dir/curve.csv" "$dir/policy.pt" "$keep/"
+  if [ -f "$dir/policy.onnx" ]; then cp "$dir/policy.onnx" "$keep/"; fi
   if [ -d "$dir/snapshots" ]; then mkdir -p "$keep/snapshots"; cp "$dir"/snapshots/*.pt "$keep/snapshots/"; fi
 }

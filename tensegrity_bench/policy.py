@@ -98,12 +98,18 @@ def _tensor(x: Any) -> torch.Tensor:
 
 
 class Policy:
-    """A loaded, checked policy file; ``act`` maps a batch of env observations to actions."""
+    """A loaded, checked policy file (TorchScript, or ONNX for ``.onnx``); ``act`` maps observations to actions."""
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
         if not self.path.is_file():
             raise PolicyError(f"policy file {self.path} does not exist")
+        self.sha256 = sha256_of(self.path)
+        self._graph: tuple[torch.Tensor, torch.Tensor] | None = None
+        self._onnx: Any = None
+        if self.path.suffix == ".onnx":
+            self._load_onnx()
+            return
         extra = {META_FILE: ""}
         try:
             self.module = torch.jit.load(str(self.path), map_location="cpu", _extra_files=extra)
@@ -115,8 +121,22 @@ class Policy:
         self.module.eval()
         for param in self.module.parameters():  # no autograd graph is ever recorded: no no_grad() per call
             param.requires_grad_(False)
-        self.sha256 = sha256_of(self.path)
-        self._graph: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    def _load_onnx(self) -> None:
+        from tensegrity_bench.onnx_policy import META_KEY, OnnxPolicyError, OnnxRunner
+
+        try:
+            runner = OnnxRunner(self.path)
+        except OnnxPolicyError as err:
+            raise PolicyError(str(err)) from None
+        if not runner.meta_json:
+            raise PolicyError(f"{self.path} has no tbench metadata (ONNX metadata_props key {META_KEY!r})")
+        self.meta = PolicyMeta.from_json(runner.meta_json, str(self.path))
+        try:
+            runner.check_names(self.meta.obs_mode)
+        except OnnxPolicyError as err:
+            raise PolicyError(str(err)) from None
+        self._onnx, self.module = runner, None
 
     def bind(self, env: Any) -> None:
         """Check that this policy fits ``env`` (a TensegrityEnv) and remember its static graph."""
@@ -131,6 +151,18 @@ class Policy:
         self._graph = (torch.as_tensor(base.edge_index), torch.as_tensor(base.active_edges))
         self._n_act = int(base.action_space.shape[0])
 
+    def _feeds(self, obs: Any) -> dict[str, np.ndarray]:
+        """The ONNX inputs of an observation batch (named as in tensegrity_bench.onnx_policy)."""
+        if self.meta.obs_mode == "flat":
+            return {"obs": np.asarray(obs, dtype=np.float32)}
+        assert self._graph is not None
+        return {
+            "nodes": np.asarray(obs["nodes"], dtype=np.float32),
+            "edges": np.asarray(obs["edges"], dtype=np.float32),
+            "edge_index": self._graph[0].numpy().astype(np.int64, copy=False),
+            "active_edges": self._graph[1].numpy().astype(np.int64, copy=False),
+        }
+
     def act(self, obs: Any) -> np.ndarray:
         """Actions [B, A] for a batch of observations (flat [B, D] or graph dict of [B, ...]).
 
@@ -141,14 +173,16 @@ class Policy:
         if self._graph is None:
             raise PolicyError("call bind(env) before act()")
         try:
-            if self.meta.obs_mode == "flat":
-                out = self.module(_tensor(obs))
+            if self._onnx is not None:
+                actions = np.asarray(self._onnx(self._feeds(obs)), dtype=np.float32)
+            elif self.meta.obs_mode == "flat":
+                actions = self.module(_tensor(obs)).detach().cpu().numpy().astype(np.float32, copy=False)
             else:
                 out = self.module(_tensor(obs["nodes"]), _tensor(obs["edges"]), *self._graph)
+                actions = out.detach().cpu().numpy().astype(np.float32, copy=False)
         except Exception as err:
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             raise PolicyError(f"{self.path.name} failed on the env's observation: {first}") from None
-        actions = np.asarray(out.detach().cpu().numpy(), dtype=np.float32)
         batch = len(obs) if self.meta.obs_mode == "flat" else len(obs["nodes"])
         if actions.shape != (batch, self._n_act):
             raise PolicyError(

@@ -244,6 +244,69 @@ def test_exported_graph_policy_runs_through_eval_on_other_bar_counts(tmp_path: P
     assert [c["bars"] for c in json.loads(out.read_text())["cells"]] == [3, 4, 5]
 
 
+def test_onnx_policy_files_act_like_the_torchscript_ones(tmp_path: Path, monkeypatch, capsys) -> None:
+    """`tbench export --onnx` of a G-SAC file: same actions on 3 and 5 bars, scored by `tbench eval`."""
+    env = gym.make("tbench/Tracking-v1", bars=3)
+    torch.manual_seed(0)
+    pt = export(SACAgent(SACConfig(algo="g-sac"), env), tmp_path / "g.pt", "g-test")
+    onnx_path = tmp_path / "g.onnx"
+    assert run_cli(["export", str(pt), "--onnx", str(onnx_path)], monkeypatch) == 0
+    native, onnx_policy = Policy(pt), Policy(onnx_path)
+    assert onnx_policy.meta == native.meta and onnx_policy.sha256 != native.sha256
+    for bars in (3, 5):
+        graph_env = gym.make("tbench/Tracking-v1", bars=bars, obs_mode="graph")
+        obs = [graph_env.reset(seed=k)[0] for k in range(4)]
+        batch = {key: np.stack([o[key] for o in obs]) for key in obs[0]}
+        native.bind(graph_env)
+        onnx_policy.bind(graph_env)
+        assert np.allclose(native.act(batch), onnx_policy.act(batch), atol=1e-5)
+    out = tmp_path / "cross.json"
+    assert (
+        run_cli(["eval", str(onnx_path), "--suite", "cross-morphology", "--quick", "--out", str(out)], monkeypatch) == 0
+    )
+    assert json.loads(out.read_text())["policy"]["sha256"] == onnx_policy.sha256
+    capsys.readouterr()
+    assert run_cli(["export", str(pt), "--onnx", str(onnx_path)], monkeypatch) == 2  # kept without --overwrite
+    assert "exists" in capsys.readouterr().err
+
+
+def test_an_onnx_file_made_outside_the_project_is_scored(tmp_path: Path, monkeypatch, capsys) -> None:
+    import onnx
+
+    module = torch.nn.Sequential(torch.nn.Linear(38, 6), torch.nn.Tanh())
+    path = tmp_path / "mine.onnx"
+    torch.onnx.export(
+        module, (torch.zeros(1, 38),), str(path), input_names=["obs"], output_names=["action"],
+        dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}}, dynamo=False,
+    )  # fmt: skip
+    bare = tmp_path / "bare.onnx"
+    bare.write_bytes(path.read_bytes())
+    model = onnx.load(str(path))
+    entry = model.metadata_props.add()
+    record = {"format": 1, "obs_mode": "flat", "task": "tracking", "bars": 3, "algo": "mine", "name": "mine"}
+    entry.key, entry.value = "tbench", json.dumps(record)
+    onnx.save(model, str(path))
+    out = tmp_path / "r.json"
+    args = ["eval", str(path), "--suite", "nominal", "--task", "tracking", "--quick", "--out", str(out)]
+    assert run_cli(args, monkeypatch) == 0
+    assert json.loads(out.read_text())["policy"]["metadata"]["algo"] == "mine"
+    junk = tmp_path / "junk.onnx"
+    junk.write_bytes(b"not a model")
+    renamed = tmp_path / "renamed.onnx"  # inputs not named after the observation
+    model.graph.input[0].name = "x"
+    model.graph.node[0].input[0] = "x"
+    onnx.save(model, str(renamed))
+    for bad, needle in (
+        (junk, "not a readable ONNX model"),
+        (bare, "has no tbench metadata"),
+        (renamed, "needs inputs obs"),
+    ):
+        capsys.readouterr()
+        assert run_cli(["eval", str(bad), "--quick", "--task", "tracking", "--out", str(out)], monkeypatch) == 2
+        err = capsys.readouterr().err
+        assert needle in err and err.count("\n") == 1, err
+
+
 def test_export_helpers_for_sb3_and_plain_modules(tmp_path: Path) -> None:
     from stable_baselines3 import TD3
 
@@ -293,7 +356,8 @@ def test_train_cli_writes_the_run_layout(monkeypatch, tmp_path: Path) -> None:
     args = ["train", "--algo", "g-sac", "--steps", "300", "--out", str(run), "--threads", "1"]
     args += ["--snapshot-every", "150"]
     assert run_cli(args, monkeypatch) == 0
-    assert {p.name for p in run.iterdir()} >= {"config.json", "curve.csv", "policy.pt", "checkpoint", "snapshots"}
+    expected = {"config.json", "curve.csv", "policy.pt", "policy.onnx", "checkpoint", "snapshots"}
+    assert {p.name for p in run.iterdir()} >= expected
     assert [p.name for p in (run / "snapshots").iterdir()] == ["policy-150.pt"]  # the final policy is policy.pt
     snapshot = Policy(run / "snapshots" / "policy-150.pt")
     assert snapshot.meta.name == "run@150" and snapshot.meta.algo == "g-sac-2"
@@ -310,8 +374,10 @@ def test_sb3_train_writes_the_run_layout_and_snapshots(algo: str, monkeypatch, t
     run = tmp_path / algo
     args = ["train", "--algo", algo, "--steps", "300", "--out", str(run), "--threads", "1", "--snapshot-every", "200"]
     assert run_cli(args, monkeypatch) == 0
-    assert {p.name for p in run.iterdir()} >= {"config.json", "curve.csv", "policy.pt", "checkpoint", "snapshots"}
+    expected = {"config.json", "curve.csv", "policy.pt", "policy.onnx", "checkpoint", "snapshots"}
+    assert {p.name for p in run.iterdir()} >= expected
     assert [p.name for p in (run / "snapshots").iterdir()] == ["policy-200.pt"]
+    assert Policy(run / "policy.onnx").meta == Policy(run / "policy.pt").meta
     policy = Policy(run / "policy.pt")
     assert policy.meta.algo == algo and policy.meta.version == 1
     assert Policy(run / "snapshots" / "policy-200.pt").meta.name == f"{algo}@200"

@@ -220,12 +220,24 @@ class ExportedFlatPolicy(nn.Module):
         return torch.tanh(self.net(obs)[..., : self.act_dim])
 
 
-def export(agent: SACAgent, path: Path, name: str, morphology: str = "") -> Path:
-    """Write the agent's deterministic policy as a tbench policy file (``morphology``: the digest trained on)."""
+def _meta(agent: SACAgent, name: str, morphology: str) -> PolicyMeta:
     cfg = agent.config
     obs_mode, algo = ("graph", f"g-sac-{cfg.layers}") if cfg.algo == "g-sac" else ("flat", "m-sac")
-    meta = PolicyMeta(obs_mode, cfg.task, cfg.bars, algo, name, version=cfg.version, morphology=morphology)
-    return save_policy(agent.policy_module(), path, meta)
+    return PolicyMeta(obs_mode, cfg.task, cfg.bars, algo, name, version=cfg.version, morphology=morphology)
+
+
+def export(agent: SACAgent, path: Path, name: str, morphology: str = "") -> Path:
+    """Write the agent's deterministic policy as a tbench policy file (``morphology``: the digest trained on)."""
+    return save_policy(agent.policy_module(), path, _meta(agent, name, morphology))
+
+
+def export_onnx(agent: SACAgent, path: Path, name: str, morphology: str = "") -> Path:
+    """The same policy as :func:`export`, as an ONNX policy file (tensegrity_bench.onnx_policy)."""
+    from tensegrity_bench.onnx_policy import export_onnx as write_onnx
+
+    actor: Any = agent.actor
+    module = ExportedGraphPolicy(actor.actor) if agent.config.algo == "g-sac" else ExportedFlatPolicy(actor)
+    return write_onnx(module, path, _meta(agent, name, morphology))
 
 
 def _dims(env: Any) -> tuple[int, int]:
@@ -321,6 +333,7 @@ def train(
     _checkpoint(run, agent, buffer, rng, step, episode, wall_offset + time.perf_counter() - start)
     env.close()
     eval_env.close()
+    export_onnx(agent, run / "policy.onnx", run.name, digest)
     return export(agent, run / "policy.pt", run.name, digest)
 
 

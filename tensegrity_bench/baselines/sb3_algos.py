@@ -21,7 +21,7 @@ from tensegrity_bench import __version__
 from tensegrity_bench.baselines import rundir
 from tensegrity_bench.baselines.sac import _episode_seed
 from tensegrity_bench.envs import make
-from tensegrity_bench.policy import export_sb3
+from tensegrity_bench.policy import Policy, export_sb3
 
 
 @dataclass
@@ -150,7 +150,11 @@ def train_sb3(config: SB3Config, run: Path, resume: bool = False, on_progress: A
     )
     env.close()
     eval_env.close()
-    return export_sb3(model, run / "policy.pt", config.task, config.bars, run.name, config.version, digest)
+    policy = export_sb3(model, run / "policy.pt", config.task, config.bars, run.name, config.version, digest)
+    from tensegrity_bench.onnx_policy import from_policy_file
+
+    from_policy_file(Policy(policy), run / "policy.onnx")
+    return policy
 
 
 def _eval(model: Any, env: gym.Env, seed: int) -> float:

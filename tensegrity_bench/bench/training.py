@@ -146,27 +146,39 @@ def _sb3_sac_steps_per_s(steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def _inference_p50_us() -> float:
-    """p50 of one G-SAC-2 policy-file call on a single observation (what a robot runs per step)."""
+def _inference_p50_us() -> dict[str, float]:
+    """p50 of one G-SAC-2 policy-file call on a single observation (what a robot runs per step).
+
+    Both formats of the same policy, through ``Policy.act`` as ``tbench eval`` calls it: the
+    TorchScript file and its ONNX file (ONNX Runtime, one thread).
+    """
     import tempfile
     from pathlib import Path
 
+    from tensegrity_bench.baselines.sac import export_onnx
     from tensegrity_bench.policy import Policy
 
     env = gym.make(ENV_ID, bars=3, obs_mode="graph")
     agent = SACAgent(SACConfig(algo="g-sac"), gym.make(ENV_ID, bars=3))
-    with tempfile.TemporaryDirectory() as tmp:
-        policy = Policy(export(agent, Path(tmp) / "p.pt", "bench"))
-    policy.bind(env)
     obs, _ = env.reset(seed=0)
     batch = {k: v[None] for k, v in obs.items()}
-    times = []
-    for k in range(INFERENCE_SAMPLES + 50):
-        start = time.perf_counter()
-        policy.act(batch)
-        if k >= 50:
-            times.append(time.perf_counter() - start)
-    return float(np.median(times) * 1e6)
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        files = {
+            "pt": export(agent, Path(tmp) / "p.pt", "bench"),
+            "onnx": export_onnx(agent, Path(tmp) / "p.onnx", "bench"),
+        }
+        for kind, path in files.items():
+            policy = Policy(path)
+            policy.bind(env)
+            times = []
+            for k in range(INFERENCE_SAMPLES + 50):
+                start = time.perf_counter()
+                policy.act(batch)
+                if k >= 50:
+                    times.append(time.perf_counter() - start)
+            out[kind] = float(np.median(times) * 1e6)
+    return {"inference_p50_us": out["pt"], "inference_onnx_p50_us": out["onnx"]}
 
 
 def measure(steps: int = 500, threads: int = 2) -> dict[str, Any]:
@@ -181,7 +193,7 @@ def measure(steps: int = 500, threads: int = 2) -> dict[str, Any]:
     }
     out.update(_update_floor(steps))
     torch.set_num_threads(1)
-    out["inference_p50_us"] = _inference_p50_us()
+    out.update(_inference_p50_us())
     torch.set_num_threads(threads)
     out["gsac2_vs_naive"] = out["gsac2_steps_per_s"] / out["gsac2_naive_steps_per_s"]
     out["gsac2_vs_unfused"] = out["gsac2_steps_per_s"] / out["gsac2_unfused_steps_per_s"]

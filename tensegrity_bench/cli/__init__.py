@@ -11,6 +11,7 @@ from tensegrity_bench.cli.bench import bench, bench_env, bench_eval
 from tensegrity_bench.cli.board import leaderboard_cmd, submit_cmd
 from tensegrity_bench.cli.errors import UserError
 from tensegrity_bench.cli.evaluate import eval_cmd, info
+from tensegrity_bench.cli.export import export_cmd
 from tensegrity_bench.cli.generate import generate
 from tensegrity_bench.cli.hw import app as hw_app
 from tensegrity_bench.cli.plot import app as plot_app
@@ -34,6 +35,7 @@ app.command(name="view")(view)
 app.command(name="rollout")(rollout)
 app.command(name="eval")(eval_cmd)
 app.command(name="info")(info)
+app.command(name="export")(export_cmd)
 app.command(name="reproduce")(reproduce_cmd)
 app.command(name="train")(train)
 app.command(name="sweep")(sweep_cmd)

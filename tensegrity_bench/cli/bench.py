@@ -124,6 +124,7 @@ def bench(
         ),
         ("  ratio update / matmul floor", f"{result['gsac2_update_vs_floor']:.2f}x", "<= 1.5x"),
         ("G-SAC-2 inference p50 (1 obs)", f"{result['inference_p50_us']:.0f} us", "<= 100 us"),
+        ("  the same policy as ONNX", f"{result['inference_onnx_p50_us']:.0f} us", "ONNX Runtime, 1 thread"),
     ]
     for row in rows:
         table.add_row(*row)
