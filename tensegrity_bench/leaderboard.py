@@ -219,6 +219,24 @@ def rows_for(
     return rows
 
 
+def load(suite: str, root: str | os.PathLike[str] = "leaderboards") -> Any:
+    """A suite's board as a pandas DataFrame (checked as ``tbench submit`` checks it; numbers as numbers).
+
+    ``root`` is the boards' folder; the v0 suites' boards are found by their names (``nominal-v0``).
+    """
+    import pandas as pd
+
+    path = board_path(Path(root), suite)
+    if not path.exists():
+        raise LeaderboardError(f"no leaderboard for {suite!r} at {path}")
+    frame = pd.DataFrame(read_board(path), columns=list(COLUMNS))
+    for column in ("mean", "ci_low", "ci_high"):
+        frame[column] = frame[column].astype(float)
+    for column in ("bars", "episodes", "suite_version"):
+        frame[column] = frame[column].astype(int)
+    return frame
+
+
 def provenance_columns(results: dict[str, Any]) -> dict[str, str]:
     """The board's provenance columns of a results file ("unknown" where the file records none)."""
     made = results.get("provenance") or {}

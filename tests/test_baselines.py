@@ -354,8 +354,9 @@ def test_resume_on_a_foreign_directory(monkeypatch, capsys, tmp_path: Path) -> N
 def test_train_cli_writes_the_run_layout(monkeypatch, tmp_path: Path) -> None:
     run = tmp_path / "run"
     args = ["train", "--algo", "g-sac", "--steps", "300", "--out", str(run), "--threads", "1"]
-    args += ["--snapshot-every", "150"]
+    args += ["--snapshot-every", "150", "--tensorboard", str(tmp_path / "tb")]
     assert run_cli(args, monkeypatch) == 0
+    assert list((tmp_path / "tb" / "run").glob("events.out.tfevents.*"))  # TensorBoard's event file
     expected = {"config.json", "curve.csv", "policy.pt", "policy.onnx", "checkpoint", "snapshots"}
     assert {p.name for p in run.iterdir()} >= expected
     assert [p.name for p in (run / "snapshots").iterdir()] == ["policy-150.pt"]  # the final policy is policy.pt
@@ -373,7 +374,8 @@ def test_train_cli_writes_the_run_layout(monkeypatch, tmp_path: Path) -> None:
 def test_sb3_train_writes_the_run_layout_and_snapshots(algo: str, monkeypatch, tmp_path: Path) -> None:
     run = tmp_path / algo
     args = ["train", "--algo", algo, "--steps", "300", "--out", str(run), "--threads", "1", "--snapshot-every", "200"]
-    assert run_cli(args, monkeypatch) == 0
+    assert run_cli([*args, "--tensorboard", str(tmp_path / "tb")], monkeypatch) == 0
+    assert list((tmp_path / "tb").glob(f"{algo}_*/events.out.tfevents.*"))  # SB3's own logger
     expected = {"config.json", "curve.csv", "policy.pt", "policy.onnx", "checkpoint", "snapshots"}
     assert {p.name for p in run.iterdir()} >= expected
     assert [p.name for p in (run / "snapshots").iterdir()] == ["policy-200.pt"]

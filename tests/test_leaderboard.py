@@ -16,6 +16,8 @@ from tensegrity_bench.leaderboard import COLUMNS, board_path, iqm_with_ci, ranki
 
 from .test_cli import run_cli
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 def fake_results(suite_name: str, sha: str, algo: str = "g-sac-2", score: float = 0.5) -> dict:
     """A results file shaped exactly as `tbench eval` writes it (episodes made up, summaries computed)."""
@@ -234,3 +236,21 @@ def test_forged_summaries_and_failed_episodes_and_repeated_seeds(tmp_path: Path,
     code, err = submit(args, monkeypatch, capsys)
     assert code == 2 and "g-sac-2 seed 0 is already on" in err
     assert read_board(board_path(root, "nominal")) == rows
+
+
+def test_boards_and_results_as_dataframes(tmp_path: Path) -> None:
+    from tensegrity_bench import leaderboard
+    from tensegrity_bench.results import to_frame
+
+    board = leaderboard.load("nominal-v0", ROOT / "leaderboards")
+    assert len(board) == len(read_board(board_path(ROOT / "leaderboards", "nominal-v0"))) > 0
+    assert board["mean"].dtype == float and set(board["suite"]) == {"nominal-v0"}
+    with pytest.raises(leaderboard.LeaderboardError, match="no leaderboard for 'nominal'"):
+        leaderboard.load("nominal", tmp_path)
+    a = write(tmp_path, "a.json", fake_results("nominal", "aaa", "g-sac-2", 0.5))
+    b = write(tmp_path, "b.json", fake_results("nominal", "bbb", "m-sac", 0.3))
+    frame = to_frame([a, b])
+    cells = sum(len(c["metrics"]) for c in fake_results("nominal", "x")["cells"])
+    assert len(frame) == 2 * cells and set(frame["algo"]) == {"g-sac-2", "m-sac"}
+    means = frame[frame["metric"] == "approach"].groupby("algo")["mean"].mean()
+    assert means["g-sac-2"] == pytest.approx(0.5) and means["m-sac"] == pytest.approx(0.3)

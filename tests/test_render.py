@@ -11,6 +11,8 @@ import pytest
 
 from .test_cli import run_cli
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 def test_rgb_array_render_from_the_tracking_camera() -> None:
     env = gym.make("tbench/TurnCCW-v0", bars=3, render_mode="rgb_array", width=160, height=120)
@@ -28,6 +30,14 @@ def test_rollout_writes_a_gif(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -
     frames = iio.imread(out, index=None)
     assert frames.shape[0] == 6 and frames.shape[1:3] == (72, 96)
     assert [p.name for p in tmp_path.iterdir()] == ["clip.gif"], "no temporary file left behind"
+
+
+def test_rollout_plays_a_trained_policy_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    policy = ROOT / "baselines" / "v1" / "runs" / "g-sac-2-turn-ccw-3bar-s0" / "policy.pt"  # a graph policy
+    out = tmp_path / "ccw.gif"
+    args = ["rollout", "--task", "turn-ccw", "--policy", str(policy), "--seconds", "0.2", "--out", str(out)]
+    assert run_cli([*args, "--width", "96", "--height", "72"], monkeypatch) == 0
+    assert iio.imread(out, index=None).shape[0] == 6
 
 
 @pytest.mark.parametrize(

@@ -122,6 +122,33 @@ class Curve:
             csv.DictWriter(fh, fieldnames=CURVE_FIELDS).writerow({k: row.get(k, "") for k in CURVE_FIELDS})
 
 
+class TensorBoard:
+    """TensorBoard event files of a run (``folder/<run name>``), or nothing when ``folder`` is None."""
+
+    def __init__(self, folder: Path | None, name: str) -> None:
+        self.writer: Any = None
+        if folder is not None:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.writer = SummaryWriter(log_dir=str(folder / name))
+
+    def scalar(self, tag: str, value: float, step: int) -> None:
+        if self.writer is not None:
+            self.writer.add_scalar(tag, value, step)
+
+    def episode(self, step: int, ret: float, length: int, sps: float, losses: dict[str, float]) -> None:
+        """One finished episode: return and length, steps/s, the latest losses and alpha."""
+        self.scalar("rollout/episodic_return", ret, step)
+        self.scalar("rollout/episode_length", length, step)
+        self.scalar("time/steps_per_s", sps, step)
+        for key, value in losses.items():
+            self.scalar(f"train/{key}", value, step)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+
 def new_staging(run: Path) -> Path:
     """An empty ``run/checkpoint.tmp`` to write the next checkpoint into."""
     staging = run / "checkpoint.tmp"

@@ -254,10 +254,12 @@ def train(
     run: Path,
     resume: bool = False,
     on_progress: Callable[[int, float, float | None], None] | None = None,
+    tensorboard: Path | None = None,
 ) -> Path:
     """Train, writing curve.csv and checkpoints into ``run``; returns the exported policy path.
 
-    ``on_progress(step, steps_per_s, recent_return)`` is called after every episode.
+    ``on_progress(step, steps_per_s, recent_return)`` is called after every episode; ``tensorboard``:
+    a folder for TensorBoard event files (``DIR/<run name>``) with the curve's figures.
     """
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
@@ -279,6 +281,7 @@ def train(
         torch.set_rng_state(state["torch_rng"])
         step, episode, wall_offset = state["step"], state["episode"], state["wall_time_s"]
     curve = rundir.Curve(run, resume_step=step if resume else None)
+    board = rundir.TensorBoard(tensorboard, run.name)
 
     start = time.perf_counter()
     last_checkpoint = start
@@ -306,14 +309,16 @@ def train(
             sps = (step - sps_step) / max(now - sps_mark, 1e-9)
             sps_mark, sps_step = now, step
             recent = [*recent[-9:], ep_return]
+            scalars = {k: round(float(v), 5) for k, v in losses.items()}
             curve.append(
                 step=step,
                 wall_time_s=round(wall_offset + now - start, 3),
                 episodic_return=round(ep_return, 4),
                 episode_length=ep_len,
                 sps=round(sps, 1),
-                **{k: round(float(v), 5) for k, v in losses.items()},
+                **scalars,
             )
+            board.episode(step, ep_return, ep_len, sps, scalars)
             if on_progress is not None:
                 on_progress(step, sps, float(np.mean(recent)))
             obs, _ = env.reset(seed=_episode_seed(config.seed, episode))
@@ -322,15 +327,18 @@ def train(
             (run / "snapshots").mkdir(exist_ok=True)
             export(agent, run / "snapshots" / f"policy-{step}.pt", f"{run.name}@{step}", digest)
         if step % config.eval_every == 0 or step == config.steps:
+            eval_return = evaluate_return(agent, eval_env, _episode_seed(config.seed, step, 1))
             curve.append(
                 step=step,
                 wall_time_s=round(wall_offset + time.perf_counter() - start, 3),
-                eval_return=round(evaluate_return(agent, eval_env, _episode_seed(config.seed, step, 1)), 4),
+                eval_return=round(eval_return, 4),
             )
+            board.scalar("eval/return", eval_return, step)
         if time.perf_counter() - last_checkpoint > 60 * config.checkpoint_minutes and ep_len == 0:
             _checkpoint(run, agent, buffer, rng, step, episode, wall_offset + time.perf_counter() - start)
             last_checkpoint = time.perf_counter()
     _checkpoint(run, agent, buffer, rng, step, episode, wall_offset + time.perf_counter() - start)
+    board.close()
     env.close()
     eval_env.close()
     export_onnx(agent, run / "policy.onnx", run.name, digest)

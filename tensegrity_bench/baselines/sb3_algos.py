@@ -51,7 +51,7 @@ class SB3Config:
     tbench_version: str = field(default=__version__)
 
 
-def _make_model(config: SB3Config, env: gym.Env) -> Any:
+def _make_model(config: SB3Config, env: gym.Env, tensorboard: Path | None = None) -> Any:
     from stable_baselines3 import PPO, TD3
 
     net = [config.hidden, config.hidden]
@@ -60,6 +60,7 @@ def _make_model(config: SB3Config, env: gym.Env) -> Any:
         "gamma": config.gamma,
         "batch_size": config.batch_size,
         "seed": config.seed,
+        "tensorboard_log": None if tensorboard is None else str(tensorboard),
     }
     if config.algo == "ppo":
         return PPO("MlpPolicy", env, n_steps=config.n_steps, policy_kwargs={"net_arch": net}, verbose=0, **common)
@@ -77,8 +78,13 @@ def _make_model(config: SB3Config, env: gym.Env) -> Any:
     )
 
 
-def train_sb3(config: SB3Config, run: Path, resume: bool = False, on_progress: Any = None) -> Path:
-    """Train with SB3, writing the same curve and checkpoints as the SAC runs; returns policy.pt."""
+def train_sb3(
+    config: SB3Config, run: Path, resume: bool = False, on_progress: Any = None, tensorboard: Path | None = None
+) -> Path:
+    """Train with SB3, writing the same curve and checkpoints as the SAC runs; returns policy.pt.
+
+    ``tensorboard``: a folder for SB3's own TensorBoard logger (``DIR/<run name>_1``).
+    """
     from stable_baselines3 import PPO, TD3
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -89,13 +95,13 @@ def train_sb3(config: SB3Config, run: Path, resume: bool = False, on_progress: A
     cls: Any = PPO if config.algo == "ppo" else TD3
     ckpt = run / "checkpoint"
     if resume:
-        model = cls.load(ckpt / "model.zip", env=env)
+        model = cls.load(ckpt / "model.zip", env=env, tensorboard_log=None if tensorboard is None else str(tensorboard))
         if config.algo == "td3":
             model.load_replay_buffer(ckpt / "replay.pkl")
         state = torch.load(ckpt / "state.pt", weights_only=False)
         done_steps, wall_offset, episode = state["step"], state["wall_time_s"], state["episode"]
     else:
-        model = _make_model(config, env)
+        model = _make_model(config, env, tensorboard)
         done_steps, wall_offset, episode = 0, 0.0, 0
     curve = rundir.Curve(run, resume_step=done_steps if resume else None)
     digest = env.unwrapped.morphology.digest  # type: ignore[attr-defined]
@@ -144,7 +150,12 @@ def train_sb3(config: SB3Config, run: Path, resume: bool = False, on_progress: A
             return True
 
     recorder = Recorder()
-    model.learn(total_timesteps=config.steps - done_steps, callback=recorder, reset_num_timesteps=not resume)
+    model.learn(
+        total_timesteps=config.steps - done_steps,
+        callback=recorder,
+        reset_num_timesteps=not resume,
+        tb_log_name=run.name,
+    )
     _checkpoint(
         run, model, config, int(model.num_timesteps), recorder.episode, wall_offset + time.perf_counter() - start
     )

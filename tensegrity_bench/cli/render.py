@@ -48,19 +48,29 @@ def rollout(
     ),
     task: Annotated[str, typer.Option(help="A registered task (`tbench info` lists them).")] = "tracking",
     bars: Annotated[int, typer.Option(help=f"Number of rods, {MIN_BARS}-{MAX_BARS}.")] = 3,
-    policy: Annotated[str, typer.Option(help="'nominal' (hold the nominal lengths) or 'random'.")] = "nominal",
+    policy: Annotated[
+        str, typer.Option(help="'nominal' (hold the nominal lengths), 'random', or a policy file (.pt or .onnx).")
+    ] = "nominal",
     seconds: Annotated[float, typer.Option(help="Episode length to record, s.")] = 4.0,
     seed: Annotated[int, typer.Option(help="Episode seed.")] = 0,
     width: Annotated[int, typer.Option(help="Frame width, px.")] = 480,
     height: Annotated[int, typer.Option(help="Frame height, px.")] = 360,
 ) -> None:
-    """Record one episode from the tracking camera into a GIF or MP4."""
+    """Record one episode from the tracking camera into a GIF or MP4 (a trained policy: --policy FILE)."""
     if task not in TASKS:
         raise UserError(f"--task must be one of {', '.join(TASKS)}, got {task!r}")
     if not MIN_BARS <= bars <= MAX_BARS:
         raise UserError(f"--bars must be a whole number from {MIN_BARS} to {MAX_BARS}, got {bars}")
+    player = None
     if policy not in ("nominal", "random"):
-        raise UserError(f"--policy must be 'nominal' or 'random', got {policy!r}")
+        from tensegrity_bench.policy import Policy, PolicyError
+
+        if not Path(policy).is_file():
+            raise UserError(f"--policy must be 'nominal', 'random' or a policy file, got {policy!r}")
+        try:
+            player = Policy(policy)
+        except PolicyError as err:
+            raise UserError(str(err)) from None
     if not 0 < seconds <= 60:
         raise UserError(f"--seconds must be in (0, 60], got {seconds}")
     suffix = out.suffix.lower()
@@ -78,16 +88,28 @@ def rollout(
 
     import imageio.v3 as iio
 
-    env = make(task, bars=bars, render_mode="rgb_array", width=width, height=height)
-    env.reset(seed=seed)
+    obs_mode = "flat" if player is None else player.meta.obs_mode
+    env = make(task, bars=bars, obs_mode=obs_mode, render_mode="rgb_array", width=width, height=height)
+    if player is not None:
+        from tensegrity_bench.policy import PolicyError
+
+        try:
+            player.bind(env)
+        except PolicyError as err:
+            raise UserError(str(err)) from None
+    obs, _ = env.reset(seed=seed)
     env.action_space.seed(seed)
     robot = env.unwrapped.robot  # type: ignore[attr-defined]
     nominal = robot.action_for_lengths(robot.nominal_length)
     frames: list[Any] = [env.render()]
     steps = round(seconds / robot.control_dt)
     for k in range(steps):
-        action = env.action_space.sample() if policy == "random" else nominal
-        _, _, terminated, truncated, _ = env.step(action)
+        if player is not None:
+            batch = {key: v[None] for key, v in obs.items()} if isinstance(obs, dict) else obs[None]
+            action = player.act(batch)[0]
+        else:
+            action = env.action_space.sample() if policy == "random" else nominal
+        obs, _, terminated, truncated, _ = env.step(action)
         if k % 2 == 1:
             frames.append(env.render())
         if terminated or truncated:

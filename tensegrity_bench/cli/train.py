@@ -66,6 +66,10 @@ def train(
         typer.Option(help="Torch threads (default 2; with --resume, the run's own unless given)."),
     ] = None,
     checkpoint_minutes: Annotated[float, typer.Option(help="Minutes between checkpoints.")] = 5.0,
+    tensorboard: Annotated[
+        Path | None,
+        typer.Option(help="Also log the curve to TensorBoard event files in DIR/<run name> (SB3 algos: SB3's logger)."),
+    ] = None,
     snapshot_every: Annotated[
         int | None,
         typer.Option(help="Env steps between policy snapshots, RUN/snapshots/policy-STEP.pt (default 0: none)."),
@@ -80,6 +84,11 @@ def train(
 
     if threads is not None and threads < 1:
         raise UserError(f"--threads must be >= 1, got {threads}")
+    if tensorboard is not None:
+        import importlib.util
+
+        if importlib.util.find_spec("tensorboard") is None:
+            raise UserError("--tensorboard needs the tensorboard package: pip install 'tensegrity-bench[tensorboard]'")
     if resume is not None:
         try:
             raw = rundir.read_config(resume)
@@ -175,8 +184,38 @@ def train(
             bar.update(job, completed=step, description=f"{run.name} {sps:6.1f} steps/s  return {recent:8.2f}")
 
         if isinstance(config, SACConfig):
-            policy = train_sac(config, run, resume=resume is not None, on_progress=progress)
+            policy = train_sac(config, run, resume=resume is not None, on_progress=progress, tensorboard=tensorboard)
         else:
-            policy = train_sb3(config, run, resume=resume is not None, on_progress=progress)
+            policy = train_sb3(config, run, resume=resume is not None, on_progress=progress, tensorboard=tensorboard)
         bar.update(job, completed=config.steps)
-    typer.echo(f"wrote {policy}")
+    _summary(run, policy)
+
+
+def _summary(run: Path, policy: Path) -> None:
+    """The closing table: steps, wall-clock, steps/s, the last 10 episodes' return, the policy files."""
+    import csv
+
+    from rich.console import Console
+    from rich.table import Table
+
+    with (run / "curve.csv").open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    episodes = [r for r in rows if r["episodic_return"]]
+    evals = [r for r in rows if r["eval_return"]]
+    last = rows[-1] if rows else {"step": "0", "wall_time_s": "0"}
+    steps, wall = int(last["step"]), float(last["wall_time_s"])
+    table = Table(title=f"{run.name}: done", show_header=False)
+    table.add_column("figure")
+    table.add_column("value", justify="right")
+    table.add_row("env steps", f"{steps:,}")
+    table.add_row("wall-clock", f"{wall / 60:.1f} min")
+    table.add_row("steps/s (whole run)", f"{steps / wall:.1f}" if wall > 0 else "-")
+    if episodes:
+        recent = [float(r["episodic_return"]) for r in episodes[-10:]]
+        table.add_row(f"return, last {len(recent)} episodes", f"{sum(recent) / len(recent):.2f}")
+    if evals:
+        table.add_row("last deterministic eval return", f"{float(evals[-1]['eval_return']):.2f}")
+    for path in (policy, policy.with_suffix(".onnx")):
+        if path.is_file():
+            table.add_row("policy file", str(path))
+    Console().print(table)
