@@ -180,8 +180,14 @@ def _bad(tmp: Path, old: str, new: str) -> Path:
         ('cable = "motor_1_5"', 'cable = "motor_9_9"', "no motor for cable motor_1_5"),
         ("id = 6", "id = 5", "motor id 5 is used by more than one motor"),
         ('"15" = 5', '"15" = 4', "no marker for end cap 5"),
-        ("id = 1\n", "id = 4096\n", "11-bit CAN id"),
-        ('on_fault = "hold"', 'on_fault = "panic"', "safety.on_fault must be"),
+        ("id = 1\n", "id = 4096\n", "motor[0].id must be less than or equal to 2047, got 4096"),
+        ('on_fault = "hold"', 'on_fault = "panic"', "safety.on_fault must be 'hold' or 'disable'"),
+        ("[safety]", "[saftey]", "saftey is not a robot.toml key (a typo?)"),
+        ("slew_m_per_s =", "slew_m_per_sec =", "safety.slew_m_per_sec is not a robot.toml key"),
+        ("length_max = 0.8", "length_max = inf", "safety.length_max must be a finite number, got inf"),
+        ("kp = 20.0", "kp = 5000.0", "motor[0].kp = 5000.0 exceeds codec.kp_max = 500.0"),
+        ("kp = 20.0", "kp = nan", "motor[0].kp must be a finite number, got nan"),
+        ("bars = 3 ", 'bars = "three" ', "robot.bars must be a valid integer, got 'three'"),
     ],
 )
 def test_bad_config_is_one_clear_error_before_anything_is_sent(

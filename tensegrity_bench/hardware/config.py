@@ -1,18 +1,20 @@
 """robot.toml: the hardware adapter's configuration, validated in full before anything is sent.
 
-See ``examples/robot.toml`` and the README for every field. A bad file raises
-:class:`HardwareConfigError` with one line naming the field and what is allowed.
+See ``examples/robot.toml`` and the README for every field. The tables are pydantic models with
+no unknown keys (``[saftey]`` or ``slew_m_per_sec`` is an error, not a silent default), strict
+types and finite numbers; gains above the codec's range are refused rather than clamped. A bad
+file raises :class:`HardwareConfigError` with one line naming the field and what is allowed.
 """
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import can
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from tensegrity_bench.hardware.codec import CODECS, MITRanges
 
@@ -70,17 +72,85 @@ class RobotConfig:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def _get(table: dict[str, Any], key: str, where: str, kind: type | tuple[type, ...], default: Any = ...) -> Any:
-    if key not in table:
-        if default is ...:
-            raise HardwareConfigError(f"{where}.{key} is missing")
-        return default
-    value = table[key]
-    if isinstance(value, bool) and bool not in (kind if isinstance(kind, tuple) else (kind,)):
-        raise HardwareConfigError(f"{where}.{key} must be {kind}, got {value!r}")
-    if not isinstance(value, kind):
-        raise HardwareConfigError(f"{where}.{key} has the wrong type: {value!r}")
-    return value
+class _Table(BaseModel):
+    """A robot.toml table: no unknown keys (a typo is an error), strict types, finite numbers."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+
+
+Positive = Annotated[float, Field(gt=0)]
+
+
+class _RobotT(_Table):
+    bars: int = Field(3, ge=3, le=12)
+
+
+class _CanT(_Table):
+    interface: str
+    channel: str | int = "can0"
+    bitrate: int = Field(1_000_000, gt=0)
+
+
+class _CodecT(_Table):
+    name: str = "mit"
+    p_max: Positive = MITRanges().p_max
+    v_max: Positive = MITRanges().v_max
+    kp_max: Positive = MITRanges().kp_max
+    kd_max: Positive = MITRanges().kd_max
+    t_max: Positive = MITRanges().t_max
+
+
+class _MotorT(_Table):
+    cable: str
+    id: int = Field(ge=0, le=0x7FF, description="an 11-bit CAN id (0-2047)")
+    direction: Literal[1, -1] = 1
+    spool_radius: Positive
+    gear: Positive = 10.0
+    l_zero: Positive
+    rotor_angle: bool = False
+    kp: float = Field(20.0, ge=0)
+    kd: float = Field(1.0, ge=0)
+
+
+class _MocapT(_Table):
+    source: Literal["udp", "csv"] = "udp"
+    port: int = Field(9870, ge=1, le=65535)
+    path: str = ""
+    markers: dict[str, int]
+
+
+class _SafetyT(_Table):
+    length_min: Positive = 0.1
+    length_max: Positive = 0.8
+    slew_m_per_s: Positive = 0.3
+    stale_s: Positive = 0.1
+    on_fault: Literal["hold", "disable"] = "hold"
+
+
+class _LogT(_Table):
+    path: str = "hw-log.jsonl"
+
+
+class _FileT(_Table):
+    robot: _RobotT = Field(default_factory=_RobotT)
+    can: _CanT
+    codec: _CodecT = Field(default_factory=_CodecT)
+    motor: list[_MotorT] = Field(default_factory=list)
+    mocap: _MocapT
+    safety: _SafetyT = Field(default_factory=_SafetyT)
+    log: _LogT = Field(default_factory=_LogT)
+
+
+def _one_line(path: Path, err: ValidationError) -> str:
+    """The first problem of a pydantic error as robot.toml's own words: where, what, what it got."""
+    first = err.errors()[0]
+    where = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in first["loc"]).replace(".[", "[")
+    if first["type"] == "extra_forbidden":
+        return f"{path}: {where} is not a robot.toml key (a typo?); see examples/robot.toml"
+    if first["type"] == "missing":
+        return f"{path}: {where} is missing"
+    what = first["msg"].removeprefix("Input should be ").removeprefix("Value error, ")
+    return f"{path}: {where} must be {what}, got {first.get('input')!r}"
 
 
 def load_config(path: Path, actuators: list[str] | None = None) -> RobotConfig:
@@ -91,48 +161,26 @@ def load_config(path: Path, actuators: list[str] | None = None) -> RobotConfig:
         raw = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as err:
         raise HardwareConfigError(f"{path} is not valid TOML ({err})") from None
-    robot = raw.get("robot", {})
-    bars = _get(robot, "bars", "robot", int, 3)
-    can_t = raw.get("can", {})
-    interface = _get(can_t, "interface", "can", str)
+    try:
+        table = _FileT.model_validate(raw)
+    except ValidationError as err:
+        raise HardwareConfigError(_one_line(path, err)) from None
+    bars, interface, codec = table.robot.bars, table.can.interface, table.codec.name
     if interface not in can.VALID_INTERFACES:
         raise HardwareConfigError(
             f"can.interface {interface!r} is unknown; python-can knows {', '.join(sorted(can.VALID_INTERFACES))}"
         )
-    codec_t = raw.get("codec", {})
-    codec = _get(codec_t, "name", "codec", str, "mit")
     if codec not in CODECS:
         raise HardwareConfigError(f"codec.name {codec!r} is unknown; registered: {', '.join(sorted(CODECS))}")
-    ranges = MITRanges(
-        **{
-            k: float(_get(codec_t, k, "codec", (int, float), getattr(MITRanges(), k)))
-            for k in ("p_max", "v_max", "kp_max", "kd_max", "t_max")
-        }
-    )
+    limits = table.codec
+    ranges = MITRanges(limits.p_max, limits.v_max, limits.kp_max, limits.kd_max, limits.t_max)
     motors = []
-    for k, m in enumerate(raw.get("motor", [])):
-        where = f"motor[{k}]"
-        can_id = _get(m, "id", where, int)
-        if not 0 <= can_id <= 0x7FF:
-            raise HardwareConfigError(f"{where}.id must be an 11-bit CAN id (0-2047), got {can_id}")
-        direction = _get(m, "direction", where, (int, float), 1)
-        if direction not in (1, -1):
-            raise HardwareConfigError(f"{where}.direction must be 1 or -1, got {direction}")
-        radius = float(_get(m, "spool_radius", where, (int, float)))
-        if not radius > 0:
-            raise HardwareConfigError(f"{where}.spool_radius must be > 0 m, got {radius}")
+    for k, m in enumerate(table.motor):
+        for gain, value, top in (("kp", m.kp, limits.kp_max), ("kd", m.kd, limits.kd_max)):
+            if value > top:  # the codec would clamp it without a word
+                raise HardwareConfigError(f"motor[{k}].{gain} = {value} exceeds codec.{gain}_max = {top}")
         motors.append(
-            MotorConfig(
-                cable=_get(m, "cable", where, str),
-                can_id=can_id,
-                direction=float(direction),
-                spool_radius=radius,
-                gear=float(_get(m, "gear", where, (int, float), 10.0)),
-                l_zero=float(_get(m, "l_zero", where, (int, float))),
-                rotor_angle=_get(m, "rotor_angle", where, bool, False),
-                kp=float(_get(m, "kp", where, (int, float), 20.0)),
-                kd=float(_get(m, "kd", where, (int, float), 1.0)),
-            )
+            MotorConfig(m.cable, m.id, float(m.direction), m.spool_radius, m.gear, m.l_zero, m.rotor_angle, m.kp, m.kd)
         )
     ids = [m.can_id for m in motors]
     dupes = sorted({i for i in ids if ids.count(i) > 1})
@@ -148,47 +196,35 @@ def load_config(path: Path, actuators: list[str] | None = None) -> RobotConfig:
         unknown = [c for c in cables if c not in actuators]
         if unknown:
             raise HardwareConfigError(f"motor cable {unknown[0]!r} is not an active cable of prism{bars}")
-    mocap = raw.get("mocap", {})
-    source = _get(mocap, "source", "mocap", str, "udp")
-    if source not in ("udp", "csv"):
-        raise HardwareConfigError(f"mocap.source must be 'udp' or 'csv', got {source!r}")
-    markers_raw = _get(mocap, "markers", "mocap", dict)
     try:
-        markers = {int(k): int(v) for k, v in markers_raw.items()}
-    except (TypeError, ValueError):
+        markers = {int(k): v for k, v in table.mocap.markers.items()}
+    except ValueError:
         raise HardwareConfigError("mocap.markers maps marker ids to end-cap indices (integers)") from None
     caps = set(markers.values())
     missing_caps = sorted(set(range(2 * bars)) - caps)
     if missing_caps:
         raise HardwareConfigError(f"mocap.markers has no marker for end cap {missing_caps[0]} (needs 0-{2 * bars - 1})")
-    safety = raw.get("safety", {})
-    lmin = float(_get(safety, "length_min", "safety", (int, float), 0.1))
-    lmax = float(_get(safety, "length_max", "safety", (int, float), 0.8))
-    if not 0 < lmin < lmax:
-        raise HardwareConfigError(f"safety.length_min must be in (0, length_max), got {lmin}, {lmax}")
-    slew = float(_get(safety, "slew_m_per_s", "safety", (int, float), 0.3))
-    stale = float(_get(safety, "stale_s", "safety", (int, float), 0.1))
-    on_fault = _get(safety, "on_fault", "safety", str, "hold")
-    if on_fault not in ("hold", "disable"):
-        raise HardwareConfigError(f"safety.on_fault must be 'hold' or 'disable', got {on_fault!r}")
-    if not (slew > 0 and stale > 0 and math.isfinite(slew) and math.isfinite(stale)):
-        raise HardwareConfigError("safety.slew_m_per_s and safety.stale_s must be > 0")
+    safety = table.safety
+    if not safety.length_min < safety.length_max:
+        raise HardwareConfigError(
+            f"safety.length_min must be below length_max, got {safety.length_min}, {safety.length_max}"
+        )
     return RobotConfig(
         bars=bars,
         interface=interface,
-        channel=str(_get(can_t, "channel", "can", (str, int), "can0")),
-        bitrate=_get(can_t, "bitrate", "can", int, 1_000_000),
+        channel=str(table.can.channel),
+        bitrate=table.can.bitrate,
         codec=codec,
         ranges=ranges,
         motors=tuple(motors),
-        mocap_source=source,
-        mocap_port=_get(mocap, "port", "mocap", int, 9870),
-        mocap_path=_get(mocap, "path", "mocap", str, ""),
+        mocap_source=table.mocap.source,
+        mocap_port=table.mocap.port,
+        mocap_path=table.mocap.path,
         markers=markers,
-        stale_s=stale,
-        length_min=lmin,
-        length_max=lmax,
-        slew_m_per_s=slew,
-        on_fault=on_fault,
-        log=_get(raw.get("log", {}), "path", "log", str, "hw-log.jsonl"),
+        stale_s=safety.stale_s,
+        length_min=safety.length_min,
+        length_max=safety.length_max,
+        slew_m_per_s=safety.slew_m_per_s,
+        on_fault=safety.on_fault,
+        log=table.log.path,
     )
