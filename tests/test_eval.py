@@ -301,3 +301,24 @@ def test_reproduce_reruns_a_results_file_and_refuses_another_policy(
     assert run_cli(["reproduce", str(out)], monkeypatch) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "SHA-256 differs" in err and err.count("\n") == 1
+
+
+def test_runner_hooks_see_every_step_and_replace_the_planner(tmp_path: Path) -> None:
+    """A per-step callback and a planner argument instead of patching the runner (Hooks)."""
+    from tensegrity_bench.evaluation.evaluate import evaluate
+    from tensegrity_bench.evaluation.runner import Hooks
+    from tensegrity_bench.evaluation.suites import quick
+
+    policy = Policy(write(tmp_path / "g.pt", EdgePolicy(), obs_mode="graph"))
+    suite = quick(get_suite("trajectory"))
+    seen: list[tuple[int, str]] = []
+
+    def on_step(episode, primitive: str) -> None:
+        seen.append((episode.steps, primitive))
+
+    hooks = Hooks(on_step=on_step, planner=lambda com, yaw, waypoint, turning: "turn-ccw")
+    results = evaluate(suite, dict.fromkeys(("tracking", "turn-ccw", "turn-cw"), policy), hooks=hooks)
+    assert len(seen) == sum(e["steps"] for c in results["cells"] for e in c["per_episode"])
+    assert {p for _, p in seen} == {"turn-ccw"}  # the planner chose every step's primitive
+    with pytest.raises(ValueError, match="hooks run in this process"):
+        evaluate(suite, dict.fromkeys(("tracking", "turn-ccw", "turn-cw"), policy), workers=1, hooks=hooks)

@@ -17,7 +17,6 @@ import collections
 import json
 import sys
 from pathlib import Path
-from unittest import mock
 
 import numpy as np
 
@@ -45,20 +44,16 @@ def phases(results_path: Path, ccw_only: bool = False) -> dict[str, float | bool
             f"{results_path}: expected a trajectory-suite results file, got suite {recorded.get('suite')!r}"
         )
     ran, rest = collections.Counter(), collections.Counter()
-    step = runner.Episode.step
 
-    def counting_step(episode: runner.Episode, action: np.ndarray) -> None:
-        primitive = episode.primitive  # the primitive whose policy chose this action
-        step(episode, action)
+    def count(episode: runner.Episode, primitive: str) -> None:  # primitive: whose policy chose the action
         ran[primitive] += 1
         path = episode.path
         if len(path) > REST_WINDOW and np.linalg.norm(path[-1] - path[-REST_WINDOW]) < REST_BELOW:
             rest[primitive] += 1
 
     policies = {task: Policy(entry["path"]) for task, entry in recorded["primitives"].items()}
-    plan = _ccw_only_plan if ccw_only else SUITE_PLAN
-    with mock.patch.object(runner.Episode, "step", counting_step), mock.patch.object(trajectory, "plan", plan):
-        again = evaluate(get_suite("trajectory-v0"), policies, seed=recorded["seed"], workers=0)
+    hooks = runner.Hooks(on_step=count, planner=_ccw_only_plan if ccw_only else None)
+    again = evaluate(get_suite("trajectory-v0"), policies, seed=recorded["seed"], workers=0, hooks=hooks)
     reached = [
         (a["waypoints_reached"], b["waypoints_reached"])
         for cell_a, cell_b in zip(again["cells"], recorded["cells"], strict=True)

@@ -13,7 +13,7 @@ from tensegrity_bench import __version__
 from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
 from tensegrity_bench.evaluation.metrics import aggregate
 from tensegrity_bench.evaluation.results import RESULTS_FORMAT
-from tensegrity_bench.evaluation.runner import CellJob, Runner, episode_seed
+from tensegrity_bench.evaluation.runner import NO_HOOKS, CellJob, Hooks, Runner, episode_seed
 from tensegrity_bench.evaluation.suites import Suite
 from tensegrity_bench.policy import Policy, PolicyError
 from tensegrity_bench.provenance import provenance
@@ -48,8 +48,12 @@ def evaluate(
     quick: bool = False,
     on_step: Callable[[int], None] | None = None,
     on_cell: Callable[[dict[str, Any]], None] | None = None,
+    hooks: Hooks = NO_HOOKS,
 ) -> dict[str, Any]:
     """Run ``suite`` with one policy per primitive task it needs; returns the results dict.
+
+    ``hooks`` (:class:`tensegrity_bench.evaluation.runner.Hooks`): a per-step callback and a
+    trajectory planner, run in this process (``workers`` must be 0 with hooks).
 
     Raises:
         PolicyError: a policy is missing for a primitive, or does not fit a cell's env.
@@ -61,7 +65,8 @@ def evaluate(
     if len(obs_modes) != 1:
         raise PolicyError("all policies of one evaluation must share an obs_mode (flat or graph)")
     obs_mode = obs_modes.pop()
-    workers = max((os.cpu_count() or 1) - 1, 0) if workers is None else workers
+    if workers is None:  # hooks run in this process
+        workers = 0 if hooks != NO_HOOKS else max((os.cpu_count() or 1) - 1, 0)
 
     jobs = []
     morphologies: list[dict[str, str]] = []  # per cell: the model it runs on (file or generated) and its digest
@@ -78,7 +83,7 @@ def evaluate(
         jobs.append(CellJob(cell, seeds, obs_mode, {task: str(policies[task].path) for task in needed}))
 
     cells = []
-    with _one_torch_thread(), Runner(workers) as runner:
+    with _one_torch_thread(), Runner(workers, hooks) as runner:
         for index, (job, episodes) in enumerate(zip(jobs, runner.run_all(jobs, on_step), strict=True)):
             cell = job.cell
             values: dict[str, list[float]] = {}

@@ -48,6 +48,23 @@ def episode_seed(base: int, cell_index: int, episode: int) -> int:
     return int(np.random.SeedSequence([base, cell_index, episode]).generate_state(1)[0])
 
 
+@dataclass(frozen=True)
+class Hooks:
+    """What a caller may plug into the episodes it evaluates (in this process only: ``workers=0``).
+
+    on_step(episode, primitive): after every control step, ``primitive`` the task whose policy chose
+    the action (trajectory cells switch between them); the episode's ``path``, ``yaw``, ``steps``
+    and ``env`` are current. planner(com_xy, yaw, waypoint, turning) -> primitive: replaces
+    :func:`tensegrity_bench.evaluation.trajectory.plan` for trajectory cells.
+    """
+
+    on_step: Callable[[Episode, str], None] | None = None
+    planner: Callable[[np.ndarray, float, np.ndarray, str | None], str] | None = None
+
+
+NO_HOOKS = Hooks()
+
+
 @dataclass
 class Episode:
     """One episode's env and the record its metrics are computed from."""
@@ -66,6 +83,7 @@ class Episode:
     waypoints: np.ndarray | None = None
     next_waypoint: int = 0
     stopped: str | None = None  # the task's own termination, if it ended the episode
+    hooks: Hooks = NO_HOOKS
 
     def __post_init__(self) -> None:
         self.env = TensegrityEnv(
@@ -95,7 +113,8 @@ class Episode:
         waypoint = self.waypoints[self.next_waypoint]
         self.env.task.set_goal(self.path[-1], waypoint)  # type: ignore[attr-defined]  # a Tracking task
         turning = self.primitive if self.primitive in TURN_SIGN else None
-        self.primitive = trajectory.plan(self.path[-1], self.yaw, waypoint, turning)
+        planner = self.hooks.planner or trajectory.plan
+        self.primitive = planner(self.path[-1], self.yaw, waypoint, turning)
 
     def _as_primitive(self, obs: Any) -> Any:
         """Give the observation the task vector of the primitive about to act (trajectory mode)."""
@@ -113,6 +132,7 @@ class Episode:
             self.flags.append(f"non-finite action at step {self.steps}")
             self.done = True
             return
+        acted = self.primitive
         obs, reward, terminated, _, info = self.env.step(action)
         self.steps += 1
         self.ret += float(reward)
@@ -136,6 +156,8 @@ class Episode:
         if self.steps >= self.cell.steps:
             self.done = True
         self.obs = self._as_primitive(obs)
+        if self.hooks.on_step is not None:
+            self.hooks.on_step(self, acted)
 
     def summary(self) -> dict[str, Any]:
         path = np.asarray(self.path)
@@ -171,8 +193,9 @@ def _stack(observations: list[Any]) -> Any:
 class _Local:
     """Runs batches of episodes in lockstep in this process, with its own policy copies."""
 
-    def __init__(self) -> None:
+    def __init__(self, hooks: Hooks = NO_HOOKS) -> None:
         self._policies: dict[str, Any] = {}
+        self.hooks = hooks
 
     def _policy(self, path: str) -> Any:
         if path not in self._policies:
@@ -183,7 +206,7 @@ class _Local:
 
     def run(self, cell: Cell, seeds: list[int], obs_mode: str, policy_paths: dict[str, str]) -> list[dict[str, Any]]:
         """Every episode of ``seeds``; per step, one batched call per primitive in use."""
-        episodes = [Episode(cell, s, obs_mode) for s in seeds]
+        episodes = [Episode(cell, s, obs_mode, hooks=self.hooks) for s in seeds]
         if not episodes:
             return []
         policies = {primitive: self._policy(path) for primitive, path in policy_paths.items()}
@@ -304,13 +327,15 @@ class Runner:
 
     POLL_S = 0.2  # how often a waiting main process checks that its workers are alive
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, hooks: Hooks = NO_HOOKS) -> None:
+        if hooks != NO_HOOKS and workers:
+            raise ValueError(f"hooks run in this process: evaluate with workers=0, not {workers}")
         self.workers = workers
         ctx = mp.get_context(start_method())
         self._claim = ctx.Value("q", 0)  # index of the next batch nobody has taken
         self._results = ctx.Queue()
         self._remotes = [_Remote(ctx, self._claim, self._results) for _ in range(workers)]
-        self._local = _Local()
+        self._local = _Local(hooks)
         self._used = False
 
     def close(self) -> None:
