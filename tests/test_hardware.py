@@ -312,6 +312,50 @@ def test_dry_run_sends_nothing_but_logs_frames(tmp_path: Path) -> None:
     rx.shutdown()
 
 
+def test_a_silent_motor_trips_the_watchdog(tmp_path: Path) -> None:
+    """Commands on a bus where nobody answers: the watchdog names the silent motors; answers clear it."""
+    config = load_config(EXAMPLE, ACTUATORS)
+    channel = f"tbench-silent-{time.monotonic_ns()}"
+    tx, rx = can.Bus(interface="virtual", channel=channel), can.Bus(interface="virtual", channel=channel)
+    motors = MotorBus(config, tx, ACTUATORS)
+    assert motors.silent(time.monotonic(), 0.1) == []  # nothing commanded yet
+    motors.command(np.full(6, 0.5))
+    start = time.monotonic()
+    motors.poll()
+    assert motors.silent(start, 0.1) == []  # within the timeout
+    assert motors.silent(start + 0.2, 0.1) == ACTUATORS  # nobody answered
+    codec = MITCodec(config.ranges)
+    for m in config.motors[:5]:  # all but one answer
+        rx.send(codec.reply(m.can_id, 0.0, 0.0, 0.0))
+    time.sleep(0.01)
+    motors.poll()
+    last = next(m.cable for m in config.motors[5:])
+    motors.first_command = time.monotonic() - 1.0  # as if commanded a second ago
+    assert motors.silent(time.monotonic(), 0.5) == [last]
+    reason = Watchdog(0.1).check(1.0, 1.0, None, [last])
+    assert reason is not None and f"motor of {last} silent" in reason
+    tx.shutdown()
+    rx.shutdown()
+
+
+def test_a_trial_on_a_virtual_bus_is_marked_a_twin(tmp_path: Path) -> None:
+    """Whatever answers on a virtual bus is not a robot: such results never count as hardware trials."""
+    from tensegrity_bench.hardware.twin import DigitalTwin
+
+    channel, port = f"tbench-vt-{time.monotonic_ns()}", free_udp_port()
+    text = EXAMPLE.read_text().replace('interface = "socketcan"', 'interface = "virtual"')
+    text = text.replace('channel = "can0"', f'channel = "{channel}"').replace("port = 9870 ", f"port = {port} ")
+    path = tmp_path / "robot.toml"
+    path.write_text(text)
+    twin = DigitalTwin(load_config(path, ACTUATORS), channel=channel, mocap_port=port)  # `tbench hw sim-robot`
+    twin.start()
+    try:
+        results = hw_eval(_policy(tmp_path), path, "tracking", 0.5, twin=False, log_path=tmp_path / "log.jsonl")
+    finally:
+        twin.stop()
+    assert results["twin"] is True and not results["cells"][0]["flagged"]  # it answered, but it is no robot
+
+
 def test_a_bus_that_cannot_open_is_one_error_line(tmp_path: Path, monkeypatch, capsys) -> None:
     config = _bad(tmp_path, 'channel = "can0"', 'channel = "tbench-missing0"')
     out = tmp_path / "res.json"

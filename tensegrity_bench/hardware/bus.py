@@ -5,6 +5,7 @@ Every frame sent and received is kept for the step log (arbitration id and data 
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import can
@@ -43,6 +44,8 @@ class MotorBus:
         self.states: dict[int, MotorState] = {}
         self.error: str | None = None
         self.last_lengths: np.ndarray | None = None
+        self.first_command: float | None = None  # monotonic time of the first position command
+        self.replied: dict[int, float] = {}  # motor id -> monotonic time of its latest decoded reply
 
     def _send(self, msg: can.Message) -> None:
         self.sent.append(frame_record(msg))
@@ -72,6 +75,19 @@ class MotorBus:
         for m, length in zip(self.motors, lengths, strict=True):
             self._send(self.codec.command(m.can_id, m.angle_of(float(length)), 0.0, m.kp, m.kd, 0.0))
         self.last_lengths = np.asarray(lengths, dtype=float).copy()
+        if self.first_command is None:
+            self.first_command = time.monotonic()
+
+    def silent(self, now: float, limit_s: float) -> list[str]:
+        """Cables whose motor has not answered for more than ``limit_s`` since it was first commanded.
+
+        A motor in MIT mode answers every command with its state; silence means an unpowered,
+        unplugged or misaddressed motor, or no robot on the bus at all. Nothing is silent in a dry
+        run or before the first command.
+        """
+        if self.bus is None or self.dry_run or self.first_command is None:
+            return []
+        return [m.cable for m in self.motors if now - self.replied.get(m.can_id, self.first_command) > limit_s]
 
     def hold(self) -> None:
         """The safe state 'hold': command every motor to stay where it was last told to be."""
@@ -94,6 +110,7 @@ class MotorBus:
             state = self.codec.decode(msg)
             if state is not None:
                 self.states[state.motor_id] = state
+                self.replied[state.motor_id] = time.monotonic()
 
     def take_log(self) -> tuple[list[dict[str, str]], list[dict[str, str]]]:
         """Frames sent and received since the last call."""

@@ -64,6 +64,7 @@ class RobotConfig:
     mocap_path: str
     markers: dict[int, int]  # marker id -> end-cap index
     stale_s: float
+    reply_timeout_s: float  # s without a CAN reply from a commanded motor that trips the watchdog
     length_min: float
     length_max: float
     slew_m_per_s: float
@@ -124,6 +125,7 @@ class _SafetyT(_Table):
     length_max: Positive = 0.8
     slew_m_per_s: Positive = 0.3
     stale_s: Positive = 0.1
+    reply_timeout_s: Positive = 0.1
     on_fault: Literal["hold", "disable"] = "hold"
 
 
@@ -222,6 +224,7 @@ def load_config(path: Path, actuators: list[str] | None = None) -> RobotConfig:
         mocap_path=table.mocap.path,
         markers=markers,
         stale_s=safety.stale_s,
+        reply_timeout_s=safety.reply_timeout_s,
         length_min=safety.length_min,
         length_max=safety.length_max,
         slew_m_per_s=safety.slew_m_per_s,

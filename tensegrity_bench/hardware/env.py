@@ -144,7 +144,8 @@ class HardwareEnv(gym.Env):
         commanded = self.length_min + (a + 1.0) * 0.5 * (self.length_max - self.length_min)
         self.motors.poll()
         got = self._caps()
-        fault = self.watchdog.check(tick, self.mocap.received, self.motors.error)
+        silent = self.motors.silent(tick, self.config.reply_timeout_s)
+        fault = self.watchdog.check(tick, self.mocap.received, self.motors.error, silent)
         sent_lengths = None
         if fault is None and got is not None:
             sent_lengths = self.filter(commanded)

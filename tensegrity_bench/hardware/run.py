@@ -168,7 +168,8 @@ def _results(
     late = np.asarray(env.timing) * 1000 if env.timing else np.zeros(1)
     return {
         "format": 1, "suite": "hardware", "suite_version": get_suite("hardware").version,
-        "hardware": True, "twin": twin,
+        # A virtual bus reaches no robot: whatever answered on it (sim-robot) is a twin.
+        "hardware": True, "twin": twin or config.interface == "virtual",
         "quick": False, "seed": 0, "tbench_version": __version__,
         "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         "provenance": provenance(),

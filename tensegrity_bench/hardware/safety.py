@@ -27,10 +27,14 @@ class Watchdog:
         self.stale_s = stale_s
         self.reason: str | None = None
 
-    def check(self, now: float, mocap_time: float | None, can_error: str | None) -> str | None:
+    def check(
+        self, now: float, mocap_time: float | None, can_error: str | None, silent: list[str] | None = None
+    ) -> str | None:
         if self.reason is None:
             if can_error is not None:
                 self.reason = f"CAN error: {can_error}"
+            elif silent:
+                self.reason = f"motor of {', '.join(silent)} silent (no CAN reply within the reply timeout)"
             elif mocap_time is None or now - mocap_time > self.stale_s:
                 age = "no frame yet" if mocap_time is None else f"{(now - mocap_time) * 1000:.0f} ms old"
                 self.reason = f"MoCap stale ({age}, limit {self.stale_s * 1000:.0f} ms)"
