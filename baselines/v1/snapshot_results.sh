@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# What the budget buys: score a finished v1 grid run's snapshots (100k, 200k, ...) and its final
+# policy on the nominal suite's cells of the run's own task. The exact commands behind
+# results/nominal-TASK-only-RUN-at-STEPk.json (results/README.md, "v1 reference grid").
+# Usage: bash baselines/v1/snapshot_results.sh RUN...   (RUN: a name in baselines/v1/runs/)
+# A results file that exists is kept; WORKERS=N sets tbench eval's worker processes.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+TBENCH=${TBENCH:-.venv/bin/tbench}
+WORKERS=${WORKERS:-0}
+[ $# -ge 1 ] || { echo "usage: $0 RUN..." >&2; exit 2; }
+for name in "$@"; do
+  run=baselines/v1/runs/$name
+  [ -f "$run/policy.pt" ] || { echo "not yet:   $name"; continue; }
+  task=$(.venv/bin/python -c "import json, sys; print(json.load(open(sys.argv[1]))['task'])" "$run/config.json")
+  steps=$(.venv/bin/python -c "import json, sys; print(json.load(open(sys.argv[1]))['steps'])" "$run/config.json")
+  for policy in "$run"/snapshots/policy-*.pt "$run/policy.pt"; do
+    [ -f "$policy" ] || continue
+    at=$(basename "$policy" .pt); at=${at#policy-}; [ "$at" = policy ] && at=$steps
+    out=results/nominal-$task-only-$name-at-$((at / 1000))k.json
+    if [ -f "$out" ]; then echo "have:      $out"; continue; fi
+    echo "evaluate:  $out"
+    "$TBENCH" eval "$policy" --suite nominal --task "$task" --workers "$WORKERS" --out "$out"
+  done
+done
