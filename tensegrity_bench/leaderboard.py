@@ -38,6 +38,7 @@ from filelock import FileLock
 from scipy import stats
 
 from tensegrity_bench import __version__
+from tensegrity_bench.algos import canonical
 from tensegrity_bench.atomic import atomic_path
 from tensegrity_bench.evaluation.results import ResultsError, read_results
 from tensegrity_bench.evaluation.suites import Suite, get_suite, suite_of
@@ -173,7 +174,7 @@ def rows_for(
     if missing:
         raise LeaderboardError(f"{source} lacks {len(missing)} cell(s) of the suite, e.g. {missing[0]!r}")
     sha = _submission_sha(results)
-    algo = str(results["policy"].get("metadata", {}).get("algo", "unknown"))
+    algo = canonical(str(results["policy"].get("metadata", {}).get("algo", "unknown")))
     made = provenance_columns(results)
     date = dt.date.today().isoformat()
     rows = []
@@ -293,7 +294,7 @@ def submit(results_path: Path, root: Path, name: str, train_steps: int | None = 
         if any(r["submission"] == name for r in rows):
             raise LeaderboardError(f"a submission named {name!r} is already on {path.name}; choose another --name")
         algo = new_rows[0]["algo"]
-        if seed is not None and any(r["algo"] == algo and r["seed"] == str(seed) for r in rows):
+        if seed is not None and any(canonical(r["algo"]) == algo and r["seed"] == str(seed) for r in rows):
             raise LeaderboardError(f"{algo} seed {seed} is already on {path.name}: one row set per (algo, seed)")
         _write(path, rows + new_rows)
     return path
@@ -331,6 +332,7 @@ def ranking(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
     """Per algo: IQM over seeds x cells of each cell's best-normalized score, best first."""
     cells: dict[tuple[str, str], dict[str, float]] = {}
     for r in rows:
+        r = {**r, "algo": canonical(r["algo"])}  # rows written before names were canonical
         metric, sign = SCORE.get(r["task"], ("return", 1.0))
         if r["metric"].split("@")[0] != metric:
             continue

@@ -254,3 +254,20 @@ def test_boards_and_results_as_dataframes(tmp_path: Path) -> None:
     assert len(frame) == 2 * cells and set(frame["algo"]) == {"g-sac-2", "m-sac"}
     means = frame[frame["metric"] == "approach"].groupby("algo")["mean"].mean()
     assert means["g-sac-2"] == pytest.approx(0.5) and means["m-sac"] == pytest.approx(0.3)
+
+
+def test_algo_names_are_canonical_on_the_board(tmp_path: Path, monkeypatch, capsys) -> None:
+    """`GSAC2`, `g_sac_2` and `g-sac-2` are one algorithm; a user's own name is kept (normalised)."""
+    from tensegrity_bench.algos import canonical
+
+    assert {canonical(n) for n in ("GSAC2", "g_sac_2", "G-SAC-2", " gsac-2 ")} == {"g-sac-2"}
+    assert canonical("MSAC") == "m-sac" and canonical("sac_mlp") == "m-sac" and canonical("My Algo") == "my-algo"
+    root = tmp_path / "boards"
+    for k, algo in enumerate(("GSAC2", "g_sac_2")):
+        res = write(tmp_path, f"{k}.json", fake_results("nominal", f"c{k}", algo, 0.5 + 0.1 * k))
+        assert submit([str(res), "--name", f"r{k}", "--seed", str(k), "--root", str(root)], monkeypatch, capsys)[0] == 0
+    ranked = ranking(read_board(board_path(root, "nominal")))
+    assert [(r["algo"], r["runs"]) for r in ranked] == [("g-sac-2", 2)]
+    res = write(tmp_path, "dup.json", fake_results("nominal", "c9", "G-SAC-2"))
+    code, err = submit([str(res), "--name", "r9", "--seed", "0", "--root", str(root)], monkeypatch, capsys)
+    assert code == 2 and "g-sac-2 seed 0 is already on" in err
