@@ -191,3 +191,24 @@ def test_a_generated_file_pair_loads_as_an_env_and_names_its_digest(tmp_path: Pa
     (tmp_path / "old.graph.json").write_text(json.dumps(old))
     with pytest.raises(MorphologyError, match="no spec in the graph"):
         load_morphology_file(tmp_path / "old.xml")
+
+
+@pytest.mark.parametrize("bars", [3, 5])
+def test_generate_mesh_writes_a_gltf_scene_trimesh_opens(bars: int, tmp_path: Path, monkeypatch) -> None:
+    import trimesh
+
+    from .test_cli import run_cli
+
+    assert (
+        run_cli(["generate", "--bars", str(bars), "--mesh", "--no-preview", "--out", str(tmp_path)], monkeypatch) == 0
+    )
+    scene = trimesh.load(tmp_path / f"prism{bars}.glb")
+    model = mujoco.MjModel.from_xml_path(str(tmp_path / f"prism{bars}.xml"))
+    names = set(scene.geometry)
+    assert {f"rod_{i}" for i in range(bars)} <= names and {f"cap_{k}" for k in range(2 * bars)} <= names
+    assert {n.rsplit("_", 1)[0] for n in names if n.startswith("cable_")} == {
+        model.tendon(t).name for t in range(model.ntendon)
+    }
+    low, high = scene.bounds
+    assert low[2] > -1e-3 and 0.3 < high[2] < 1.5  # on the ground, about a rod long
+    assert all(g.is_watertight for n, g in scene.geometry.items() if n.startswith(("rod_", "cap_")))

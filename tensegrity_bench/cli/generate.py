@@ -48,6 +48,9 @@ def generate(
         typer.Option("--set", help="Override a spec value, KEY=VALUE (e.g. --set prestress=350); repeatable."),
     ] = None,
     preview: Annotated[bool, typer.Option(help="Also write the PNG preview.")] = True,
+    mesh: Annotated[
+        bool, typer.Option(help="Also write prismN.glb, a glTF mesh of the home pose (rods, caps, cables).")
+    ] = False,
 ) -> None:
     """Form-find N-bar prism tensegrities and write prismN.xml, prismN.graph.json and prismN.png.
 
@@ -82,7 +85,7 @@ def generate(
     table = Table(title=f"written to {out}/")
     table.add_column("")
     for morph in morphs:
-        write_morphology(morph, out, preview=preview)
+        write_morphology(morph, out, preview=preview, mesh=mesh)
         table.add_column(morph.name, justify="right")
     for label, cell in rows:
         table.add_row(label, *(cell(m.summary) for m in morphs))

@@ -214,8 +214,8 @@ def _summary(morph: Morphology, clearance: float) -> dict[str, Any]:
     }
 
 
-def morphology_files(morph: Morphology, preview: bool = True) -> dict[str, bytes]:
-    """File name -> bytes for a morphology: ``prismN.xml``, ``prismN.graph.json`` and the PNG preview."""
+def morphology_files(morph: Morphology, preview: bool = True, mesh: bool = False) -> dict[str, bytes]:
+    """File name -> bytes: ``prismN.xml``, ``prismN.graph.json``, the PNG preview and (``mesh``) ``prismN.glb``."""
     files = {
         f"{morph.name}.xml": morph.xml.encode(),
         f"{morph.name}.graph.json": (json.dumps(morph.graph, indent=1) + "\n").encode(),
@@ -224,16 +224,20 @@ def morphology_files(morph: Morphology, preview: bool = True) -> dict[str, bytes
         from tensegrity_bench.generator.preview import preview_png
 
         files[f"{morph.name}.png"] = preview_png(morph)
+    if mesh:
+        from tensegrity_bench.generator.mesh import mesh_glb
+
+        files[f"{morph.name}.glb"] = mesh_glb(morph)
     return files
 
 
-def write_morphology(morph: Morphology, out_dir: Path, preview: bool = True) -> list[Path]:
+def write_morphology(morph: Morphology, out_dir: Path, preview: bool = True, mesh: bool = False) -> list[Path]:
     """Write the morphology's files into ``out_dir`` (created if needed); returns their paths.
 
     Every file is rendered in memory first and each lands by an atomic rename, so a failure leaves
     no half-written file behind.
     """
-    files = morphology_files(morph, preview)
+    files = morphology_files(morph, preview, mesh)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, data in files.items():
