@@ -42,6 +42,7 @@ from tensegrity_bench.algos import canonical
 from tensegrity_bench.atomic import atomic_path
 from tensegrity_bench.evaluation.results import ResultsError, read_results
 from tensegrity_bench.evaluation.suites import Suite, get_suite, suite_of
+from tensegrity_bench.provenance import sha256_of
 
 COLUMNS = (
     "submission",
@@ -104,6 +105,20 @@ def load_results(path: Path) -> dict[str, Any]:
     if not {"suite", "suite_version", "cells", "policy"} <= set(results):
         raise LeaderboardError(f"{path} is not a tbench results file (needs suite, suite_version, policy, cells)")
     return results
+
+
+def _verify_policy_files(results: dict[str, Any], source: str) -> None:
+    """Each policy file the results name, where it is at hand, must still have the recorded SHA-256."""
+    records = [results["policy"], *(results.get("primitives") or {}).values()]
+    for record in records:
+        path = Path(str(record.get("path", "")))
+        actual = sha256_of(path) if record.get("path") and path.is_file() else None
+        if actual is not None and actual != record.get("sha256"):
+            stated = str(record.get("sha256"))[:12]
+            raise LeaderboardError(
+                f"{source}: {path} has sha256 {actual[:12]}..., the results say {stated}..."
+                " (the file changed after it was scored, or the results were edited)"
+            )
 
 
 def _submission_sha(results: dict[str, Any]) -> str:
@@ -173,6 +188,7 @@ def rows_for(
     missing = sorted(set(expected) - set(by_key))
     if missing:
         raise LeaderboardError(f"{source} lacks {len(missing)} cell(s) of the suite, e.g. {missing[0]!r}")
+    _verify_policy_files(results, source)
     sha = _submission_sha(results)
     algo = canonical(str(results["policy"].get("metadata", {}).get("algo", "unknown")))
     made = provenance_columns(results)

@@ -16,7 +16,6 @@ model in this format and load and check any such file.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from dataclasses import asdict, dataclass
@@ -27,6 +26,7 @@ import numpy as np
 import torch
 
 from tensegrity_bench.atomic import atomic_path
+from tensegrity_bench.provenance import sha256_of
 
 POLICY_FORMAT = 1
 OBS_MODES = ("flat", "graph")
@@ -79,15 +79,6 @@ class PolicyMeta:
             raise PolicyError(f"{source}: morphology must be a digest string, got {morphology!r}")
         fields = (raw["obs_mode"], raw["task"], raw["bars"], raw["algo"], raw["name"], raw["format"])
         return cls(*fields, version, morphology)
-
-
-def sha256_of(path: Path) -> str:
-    """Hex SHA-256 of a file."""
-    digest = hashlib.sha256()
-    with path.open("rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def _tensor(x: Any) -> torch.Tensor:

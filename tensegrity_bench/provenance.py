@@ -7,6 +7,7 @@ the dynamics are chaotic), so every results file says which machine and versions
 
 from __future__ import annotations
 
+import hashlib
 import os
 import platform
 from importlib.metadata import PackageNotFoundError, version
@@ -47,3 +48,12 @@ def provenance() -> dict[str, object]:
         "python": platform.python_version(),
         "packages": {name: _version(name) for name in PACKAGES},
     }
+
+
+def sha256_of(path: Path) -> str:
+    """Hex SHA-256 of a file (policy files, morphologies)."""
+    digest = hashlib.sha256()
+    with path.open("rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()

@@ -271,3 +271,22 @@ def test_algo_names_are_canonical_on_the_board(tmp_path: Path, monkeypatch, caps
     res = write(tmp_path, "dup.json", fake_results("nominal", "c9", "G-SAC-2"))
     code, err = submit([str(res), "--name", "r9", "--seed", "0", "--root", str(root)], monkeypatch, capsys)
     assert code == 2 and "g-sac-2 seed 0 is already on" in err
+
+
+def test_submit_checks_the_policy_file_against_its_recorded_sha(tmp_path: Path, monkeypatch, capsys) -> None:
+    import hashlib
+
+    policy = tmp_path / "p.pt"
+    policy.write_bytes(b"the scored policy")
+    results = fake_results("nominal", hashlib.sha256(b"the scored policy").hexdigest())
+    results["policy"]["path"] = str(policy)
+    res = write(tmp_path, "r.json", results)
+    root = tmp_path / "boards"
+    policy.write_bytes(b"retrained since")  # the file on disk is no longer what was scored
+    code, err = submit([str(res), "--name", "x", "--root", str(root)], monkeypatch, capsys)
+    assert code == 2 and "the file changed after it was scored" in err and not root.exists()
+    policy.write_bytes(b"the scored policy")
+    assert submit([str(res), "--name", "x", "--root", str(root)], monkeypatch, capsys)[0] == 0
+    policy.unlink()  # not at hand: nothing to check it against
+    res2 = write(tmp_path, "r2.json", {**results, "policy": {**results["policy"], "sha256": "f" * 64}})
+    assert submit([str(res2), "--name", "y", "--root", str(root)], monkeypatch, capsys)[0] == 0
