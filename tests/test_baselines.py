@@ -212,6 +212,31 @@ def test_resume_with_a_larger_budget_continues_as_if_it_had_had_it(monkeypatch, 
     assert all(np.array_equal(a[k], b[k]) for k in a.files)
 
 
+def test_ppo_resumed_after_a_kill_ends_on_the_same_step(tmp_path: Path) -> None:
+    """PPO checkpoints at rollout boundaries, so a resumed run does not overrun its budget."""
+    from tensegrity_bench.baselines.sb3_algos import SB3Config, train_sb3
+
+    cfg = SB3Config(algo="ppo", version=0, steps=4096, eval_every=10**6, checkpoint_minutes=0.0, threads=1)
+    straight, killed = tmp_path / "a", tmp_path / "b"
+    rundir.write_config(straight, cfg)
+    train_sb3(cfg, straight)
+    rundir.write_config(killed, cfg)
+
+    class Kill(Exception):
+        pass
+
+    def die(step: int, sps: float, ret: float | None) -> None:
+        if step >= 3000:  # mid-rollout: the last checkpoint is the rollout boundary at 2048
+            raise Kill
+
+    with pytest.raises(Kill):
+        train_sb3(cfg, killed, on_progress=die)
+    assert torch.load(killed / "checkpoint" / "state.pt", weights_only=False)["step"] == 2048
+    train_sb3(cfg, killed, resume=True)
+    final = [torch.load(run / "checkpoint" / "state.pt", weights_only=False)["step"] for run in (straight, killed)]
+    assert final == [4096, 4096]
+
+
 def test_resume_refuses_corrupt_configs_and_checkpoints(monkeypatch, capsys, tmp_path: Path) -> None:
     run = tmp_path / "run"
     start = ["train", "--algo", "m-sac", "--steps", "300", "--threads", "1", "--out", str(run)]

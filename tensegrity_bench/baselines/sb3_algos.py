@@ -134,7 +134,7 @@ def train_sb3(
                 if on_progress is not None:
                     on_progress(step, sps, float(np.mean(self.recent)))
                 self.ep_return, self.ep_len = 0.0, 0
-                if now - self.last_ckpt > 60 * config.checkpoint_minutes:
+                if config.algo != "ppo" and now - self.last_ckpt > 60 * config.checkpoint_minutes:
                     _checkpoint(run, self.model, config, step, self.episode, wall_offset + now - start)
                     self.last_ckpt = now
             if config.snapshot_every and step % config.snapshot_every == 0 and step < config.steps:
@@ -148,6 +148,15 @@ def train_sb3(
                     eval_return=round(_eval(self.model, eval_env, _episode_seed(config.seed, step, 1)), 4),
                 )
             return True
+
+        def _on_rollout_start(self) -> None:
+            # PPO checkpoints only between rollouts (after the update, before collecting the next): a
+            # resumed run then collects whole rollouts from a rollout boundary and ends on the same
+            # step as an unbroken one, instead of losing a half-collected rollout and overrunning.
+            step, now = int(self.model.num_timesteps), time.perf_counter()
+            if config.algo == "ppo" and step > done_steps and now - self.last_ckpt > 60 * config.checkpoint_minutes:
+                _checkpoint(run, self.model, config, step, self.episode, wall_offset + now - start)
+                self.last_ckpt = now
 
     recorder = Recorder()
     model.learn(
