@@ -24,7 +24,7 @@ gl:
 	else echo "warning: no EGL/GL found and no apt-get: rendering tests will fail" >&2; fi
 
 demo: setup
-	$(BIN)/tbench generate --bars 3 --out runs/demo
+	$(BIN)/tbench generate --bars 3 --out my_models
 
 test: setup
 	$(BIN)/ruff check .

@@ -218,11 +218,14 @@ def test_hw_cli_eval_zero_report_and_hardware_board(tmp_path: Path, monkeypatch,
         "1",
         "--out",
         str(out),
-        "--log",
-        str(tmp_path / "l.jsonl"),
     ]
+    monkeypatch.chdir(tmp_path)
     assert run_cli(args, monkeypatch) == 0
     assert json.loads(out.read_text())["hardware"] is True
+    assert (tmp_path / "hw.log.jsonl").is_file() and not (tmp_path / "hw-log.jsonl").exists()  # beside the results
+    capsys.readouterr()
+    assert run_cli(args, monkeypatch) == 2  # the trial's results are kept
+    assert "exists (results are never replaced silently)" in capsys.readouterr().err
     assert run_cli(["hw", "zero", "--config", str(EXAMPLE), "--dry-run"], monkeypatch) == 0
     assert "fffffffffffffffe" in capsys.readouterr().out
     figure = tmp_path / "svr.png"

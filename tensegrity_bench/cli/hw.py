@@ -39,7 +39,11 @@ def hw_eval_cmd(
     twin: Annotated[bool, typer.Option(help="Run against an in-process digital twin on a virtual bus.")] = False,
     dry_run: Annotated[bool, typer.Option(help="Send nothing on the bus (frames are still logged).")] = False,
     out: Annotated[Path | None, typer.Option(help="Results JSON (default results/hardware-<policy>.json).")] = None,
-    log: Annotated[Path | None, typer.Option(help="JSON-lines step log (default: the config's log.path).")] = None,
+    log: Annotated[
+        Path | None,
+        typer.Option(help="JSON-lines step log (default: the config's log.path, else beside the results file)."),
+    ] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing results file.")] = False,
 ) -> None:
     """Run a policy at 50 Hz on the robot, with timing statistics; writes a results JSON marked hardware."""
     from tensegrity_bench.evaluation.results import write_results
@@ -50,13 +54,16 @@ def hw_eval_cmd(
         raise UserError(f"--task must be one of {', '.join(TASKS)}, got {task!r}")
     if not 0 < duration <= 3600:
         raise UserError(f"--duration must be in (0, 3600] s, got {duration}")
-    _config(config)
+    robot = _config(config)
     try:
-        Policy(policy)
+        name = Policy(policy).meta.name or policy.stem
     except PolicyError as err:
         raise UserError(str(err)) from None
-    out = out or Path("results") / f"hardware-{policy.stem}{'-twin' if twin else ''}.json"
+    out = out or Path("results") / f"hardware-{name}{'-twin' if twin else ''}.json"
+    if out.exists() and not overwrite:
+        raise UserError(f"{out} exists (results are never replaced silently): give --out FILE, or --overwrite")
     check_writable_dir(out.parent, "--out")
+    log = log or (Path(robot.log) if robot.log else out.with_name(out.stem + ".log.jsonl"))
     try:
         results = hw_eval(policy, config, task, duration, twin=twin, dry_run=dry_run, log_path=log)
     except (PolicyError, RuntimeError) as err:

@@ -130,7 +130,7 @@ class _SafetyT(_Table):
 
 
 class _LogT(_Table):
-    path: str = "hw-log.jsonl"
+    path: str = ""  # "": beside the trial's results file (<results>.log.jsonl)
 
 
 class _FileT(_Table):

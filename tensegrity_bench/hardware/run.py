@@ -73,6 +73,9 @@ def hw_eval(
     probe = load_config(config_path)
     actuators = list(load_morphology(probe.bars).graph["actuators"])
     config = load_config(config_path, actuators)
+    log_path = log_path or (Path(config.log) if config.log else None)
+    if log_path is None:
+        raise RuntimeError("no step log: give log_path (the config's [log] path is empty)")
     stop = stop or threading.Event()
     twin_obj = None
     channel, port = None, config.mocap_port
@@ -98,7 +101,7 @@ def hw_eval(
         if twin_obj is not None:
             twin_obj.stop()
         raise RuntimeError(f"cannot open the MoCap source ({_first_line(err)})") from None
-    log = open_log(log_path or Path(config.log))
+    log = open_log(log_path)
     motors = MotorBus(config, bus, actuators, dry_run=dry_run)
     env = HardwareEnv(config, motors, mocap, task=task, obs_mode=policy.meta.obs_mode, log=log)
     policy.bind(env)
