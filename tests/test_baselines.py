@@ -167,23 +167,29 @@ def test_replay_buffer_ring_sampling_and_round_trip(tmp_path: Path) -> None:
     assert np.array_equal(again.obs, buf.obs) and again.pos == buf.pos and again.size == buf.size
 
 
-def test_resume_after_a_kill_continues_the_same_run(tmp_path: Path) -> None:
-    # v0's 500-step episodes: checkpoints at the ends of episodes 1 and 2 (steps 500, 1000).
-    cfg = SACConfig(algo="m-sac", version=0, steps=1500, eval_every=10**6, checkpoint_minutes=0.0, threads=1)
+def _straight_and_killed(train_fn, cfg, tmp_path: Path, kill_at: int) -> tuple[Path, Path]:
+    """One run trained straight through, one killed at the first episode end at or after ``kill_at``."""
     straight, killed = tmp_path / "a", tmp_path / "b"
     rundir.write_config(straight, cfg)
-    train(cfg, straight)
+    train_fn(cfg, straight)
     rundir.write_config(killed, cfg)
 
     class Kill(Exception):
         pass
 
     def die(step: int, sps: float, ret: float | None) -> None:
-        if step == 1000:  # after the checkpoint at step 500, before the one at 1000
+        if step >= kill_at:
             raise Kill
 
     with pytest.raises(Kill):
-        train(cfg, killed, on_progress=die)
+        train_fn(cfg, killed, on_progress=die)
+    return straight, killed
+
+
+def test_resume_after_a_kill_continues_the_same_run(tmp_path: Path) -> None:
+    # v0's 500-step episodes: checkpoints at the ends of episodes 1 and 2 (steps 500, 1000).
+    cfg = SACConfig(algo="m-sac", version=0, steps=1500, eval_every=10**6, checkpoint_minutes=0.0, threads=1)
+    straight, killed = _straight_and_killed(train, cfg, tmp_path, 1000)  # after the checkpoint at 500
     train(cfg, killed, resume=True)
     a, b = np.load(straight / "checkpoint" / "replay.npz"), np.load(killed / "checkpoint" / "replay.npz")
     assert all(np.array_equal(a[k], b[k]) for k in a.files)
@@ -217,20 +223,7 @@ def test_ppo_resumed_after_a_kill_ends_on_the_same_step(tmp_path: Path) -> None:
     from tensegrity_bench.baselines.sb3_algos import SB3Config, train_sb3
 
     cfg = SB3Config(algo="ppo", version=0, steps=4096, eval_every=10**6, checkpoint_minutes=0.0, threads=1)
-    straight, killed = tmp_path / "a", tmp_path / "b"
-    rundir.write_config(straight, cfg)
-    train_sb3(cfg, straight)
-    rundir.write_config(killed, cfg)
-
-    class Kill(Exception):
-        pass
-
-    def die(step: int, sps: float, ret: float | None) -> None:
-        if step >= 3000:  # mid-rollout: the last checkpoint is the rollout boundary at 2048
-            raise Kill
-
-    with pytest.raises(Kill):
-        train_sb3(cfg, killed, on_progress=die)
+    straight, killed = _straight_and_killed(train_sb3, cfg, tmp_path, 3000)  # mid-rollout
     assert torch.load(killed / "checkpoint" / "state.pt", weights_only=False)["step"] == 2048
     train_sb3(cfg, killed, resume=True)
     final = [torch.load(run / "checkpoint" / "state.pt", weights_only=False)["step"] for run in (straight, killed)]
