@@ -5,7 +5,7 @@ A :class:`Registry` is a ``dict`` (name -> entry) with three additions:
 * plugins (:mod:`tensegrity_bench.plugins`) are imported on the first lookup of any registry, not
   when ``tensegrity_bench`` is imported, so their ``register_*`` calls land before anyone reads;
 * each entry may carry tags (``registry.tags(name)``), metadata that code reads instead of
-  spelling it again (a task's score metric, whether it is a primitive, its turn sign);
+  spelling it again (an algorithm's aliases, see :mod:`tensegrity_bench.algos`);
 * :meth:`Registry.get_or_raise` gives the one "unknown X; known: ..." error of every registry.
 """
 
@@ -60,11 +60,6 @@ class Registry(dict[str, T]):
         """The tags ``name`` was registered with (empty for none)."""
         self.get_or_raise(name)
         return dict(self._tags.get(name, {}))
-
-    def with_tag(self, tag: str, value: Any = True) -> list[str]:
-        """Names whose tag ``tag`` equals ``value``, in registration order."""
-        ensure_plugins()
-        return [name for name in dict.__iter__(self) if self._tags.get(name, {}).get(tag) == value]
 
     # Every read loads the plugins first.
     def __contains__(self, name: object) -> bool:
