@@ -142,3 +142,24 @@ def test_bench_eval_prints_a_ratio(monkeypatch: pytest.MonkeyPatch, capsys) -> N
     assert row["control_steps"] == 7 * 2 * 5 and 0 < row["ratio"] < 5
     assert row["same_episodes"] is True  # the bound replays the eval's own episodes, bit for bit
     assert run_cli(["bench-eval", "--suite", "trajectory"], monkeypatch) == 2
+
+
+def test_progress_prints_plain_lines_off_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A redirected bar draws nothing until it ends; the plain lines say how far a long run is."""
+    import io
+
+    from rich.console import Console
+
+    from tensegrity_bench.cli import progress
+
+    monkeypatch.setattr(progress, "LINE_EVERY_S", 0.0)
+    out = io.StringIO()
+    with progress.progress_bar(Console(file=out, force_terminal=False), auto_refresh=False) as bar:
+        job = bar.add_task("nominal: env steps", total=1000)
+        bar.update(job, advance=250)
+        bar.advance(job, 250)
+    lines = [line for line in out.getvalue().splitlines() if line.startswith("nominal: env steps:")]
+    assert lines[:2] == [
+        "nominal: env steps: 250 / 1,000 (25 %), 0 s elapsed",
+        "nominal: env steps: 500 / 1,000 (50 %), 0 s elapsed",
+    ]

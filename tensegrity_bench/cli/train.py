@@ -177,8 +177,12 @@ def train(
         except rundir.RunDirError as err:
             raise UserError(str(err)) from None
 
+    # PPO collects whole rollouts: its last step is the budget rounded up to one
+    total = config.steps
+    if isinstance(config, SB3Config) and config.algo == "ppo":
+        total = -(-config.steps // config.n_steps) * config.n_steps
     with progress_bar() as bar:
-        job = bar.add_task(f"{run.name}", total=config.steps)
+        job = bar.add_task(f"{run.name}", total=total)
 
         def progress(step: int, sps: float, recent: float | None) -> None:
             bar.update(job, completed=step, description=f"{run.name} {sps:6.1f} steps/s  return {recent:8.2f}")
@@ -187,7 +191,7 @@ def train(
             policy = train_sac(config, run, resume=resume is not None, on_progress=progress, tensorboard=tensorboard)
         else:
             policy = train_sb3(config, run, resume=resume is not None, on_progress=progress, tensorboard=tensorboard)
-        bar.update(job, completed=config.steps)
+        bar.update(job, completed=total)
     _summary(run, policy)
 
 
