@@ -15,7 +15,7 @@ only finite numbers, and not repeat a policy already on the board. The CSV is re
 full, then rewritten to a temporary file and renamed over the old one, under a file lock: two
 concurrent submits both land and a crash never leaves a torn file.
 
-Ranking: each cell's score metric (SCORE) is divided by the best absolute value any submission
+Ranking: each cell's score metric (:func:`score_of`) is divided by the best absolute value any submission
 reached on that cell, so cells of different units weigh alike (1 = the best on the board); per
 ``algo`` the interquartile mean (IQM) over seeds x cells ranks, with a 95 % stratified-bootstrap
 interval (seeds resampled within each cell), as rliable computes it.
@@ -40,6 +40,7 @@ from scipy import stats
 from tensegrity_bench import __version__
 from tensegrity_bench.algos import canonical
 from tensegrity_bench.atomic import atomic_path
+from tensegrity_bench.envs.tasks import task_tag
 from tensegrity_bench.evaluation.results import ResultsError, read_results
 from tensegrity_bench.evaluation.suites import Suite, get_suite, suite_of
 from tensegrity_bench.provenance import sha256_of
@@ -70,15 +71,20 @@ COLUMNS = (
     "packages",
 )
 PROVENANCE_COLUMNS = COLUMNS[-5:]
-# The per-cell score a suite is ranked by, per task (higher is better after the sign).
-SCORE = {
-    "tracking": ("approach", 1.0),  # continuous: success within 0.3 m is 0 for most budgets
-    "turn-ccw": ("yaw_rate_deg_s", 1.0),
-    "turn-cw": ("yaw_rate_deg_s", 1.0),
-    "infinity": ("waypoints_reached", 1.0),
-    "spiral": ("waypoints_reached", 1.0),
-    "flower": ("waypoints_reached", 1.0),
-}
+# The per-cell score of a composed trajectory (higher is better after the sign); a task's own score
+# is its registry tag ``score`` (tensegrity_bench.envs.tasks.register_task), else its return.
+TRAJECTORY_SCORE = ("waypoints_reached", 1.0)
+
+
+def score_of(task: str) -> tuple[str, float]:
+    """(metric, sign) a cell of ``task`` (or of a trajectory) is ranked by."""
+    from tensegrity_bench.evaluation.trajectory import TRAJECTORIES
+
+    if task in TRAJECTORIES:
+        return TRAJECTORY_SCORE
+    return tuple(task_tag(task, "score", ("return", 1.0)))  # type: ignore[return-value]
+
+
 BOOTSTRAP_RESAMPLES = 2000
 
 
@@ -160,7 +166,7 @@ def verified_metrics(cell: dict[str, Any], index: int, seed: int, source: str) -
                 f"episodes ({got['mean']!r}); results are recomputed from the per-episode values"
             )
     flagged = {f["seed"] for f in cell.get("flagged", [])}
-    score, _ = SCORE.get(cell.get("task", ""), ("return", 1.0))
+    score, _ = score_of(cell.get("task", ""))
     if flagged and score in values:
         failed = [min(v, 0.0) if e["seed"] in flagged else v for v, e in zip(values[score], episodes, strict=True)]
         again[score] = aggregate({score: failed}, seed + index)[score]
@@ -349,7 +355,7 @@ def ranking(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
     cells: dict[tuple[str, str], dict[str, float]] = {}
     for r in rows:
         r = {**r, "algo": canonical(r["algo"])}  # rows written before names were canonical
-        metric, sign = SCORE.get(r["task"], ("return", 1.0))
+        metric, sign = score_of(r["task"])
         if r["metric"].split("@")[0] != metric:
             continue
         cell = (r["task"], r["bars"], r["perturbation"], r["level"], r["metric"])

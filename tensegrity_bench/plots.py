@@ -13,6 +13,9 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from tensegrity_bench.envs.tasks import task_tag
+from tensegrity_bench.evaluation.suites import PRIMITIVES
+
 SMOOTH = 10  # episodes in the moving average of a learning curve
 # One colour per reference algo in every figure; any other label takes C6, C7, ... in order of appearance.
 REFERENCE_COLORS = {"g-sac-2": "C0", "m-sac": "C1", "td3": "C2", "ppo": "C3", "g-sac-1": "C4", "g-sac-3": "C5"}
@@ -209,11 +212,9 @@ def tracking_and_turning(results: Sequence[dict[str, Any]], out: Path) -> Path:
     dispersion = seed_summary(
         results, "rms_final_distance", lambda c: c["offset_deg"] if c["task"] == "tracking" else None
     )
-    turning = seed_summary(
-        results, "yaw_rate_deg_s", lambda c: c["task"] if c["task"] in ("turn-ccw", "turn-cw") else None
-    )
+    turning = seed_summary(results, "yaw_rate_deg_s", lambda c: c["task"] if task_tag(c["task"], "turn_sign") else None)
     labels = list(dict.fromkeys([*dispersion, *turning]))
-    turns = [t for t in ("turn-ccw", "turn-cw") if any(t in v for v in turning.values())]
+    turns = [t for t in PRIMITIVES if task_tag(t, "turn_sign") and any(t in v for v in turning.values())]
     width = 0.8 / max(len(labels), 1)
     colors = palette(labels)
     for k, label in enumerate(labels):

@@ -49,6 +49,10 @@ class Registry(dict[str, T]):
         self._tags[name] = dict(tags)
         return entry
 
+    def tag(self, name: str, **tags: Any) -> None:
+        """Add or update tags of a registered (or being registered) name."""
+        self._tags.setdefault(name, {}).update(tags)
+
     def get_or_raise(self, name: str) -> T:
         """The entry of ``name``, or ValueError("unknown <kind> 'x'; known: a, b")."""
         ensure_plugins()

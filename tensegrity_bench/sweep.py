@@ -29,8 +29,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from tensegrity_bench.evaluation.suites import PRIMITIVES
+
 ALGOS = ("g-sac-1", "g-sac-2", "g-sac-3", "m-sac", "td3", "ppo")
-TASKS = ("tracking", "turn-ccw", "turn-cw")
+TASKS = PRIMITIVES
 
 
 class SweepError(ValueError):

@@ -11,12 +11,13 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from tensegrity_bench.cli.errors import UserError, check_writable_dir
+from tensegrity_bench.evaluation.suites import PRIMITIVES
 
 if TYPE_CHECKING:
     from tensegrity_bench.hardware.config import RobotConfig
 
 app = typer.Typer(help="Hardware adapter: CAN motors, MoCap input, safety, a digital twin.", no_args_is_help=True)
-TASKS = ("tracking", "turn-ccw", "turn-cw")
+TASKS = PRIMITIVES
 
 
 def _config(path: Path) -> RobotConfig:

@@ -79,11 +79,13 @@ TASKS: Registry[TaskFactory] = Registry("task")  # name -> factory of the task's
 TASK_VERSIONS: dict[tuple[str, int], TaskFactory] = {}  # (name, version) -> factory
 
 
-def register_task(name: str, version: int = 0) -> Callable[[TaskFactory], TaskFactory]:
+def register_task(name: str, version: int = 0, **tags: Any) -> Callable[[TaskFactory], TaskFactory]:
     """Decorator: register a Task factory under ``name`` and ``version`` (e.g. ``"tracking"``, 1).
 
     The factory takes the task's keyword arguments (``gym.make(id, alive=False)`` passes them on).
-    ``TASKS`` keeps the highest version of each name.
+    ``TASKS`` keeps the highest version of each name. ``tags`` describe the task for the code that
+    scores it, once: ``score=(metric, sign)`` (the board's per-cell score; higher is better after
+    the sign) and ``turn_sign=+1/-1`` for in-place turns (the task vector and the planner use it).
     """
 
     def wrap(factory: TaskFactory) -> TaskFactory:
@@ -92,9 +94,15 @@ def register_task(name: str, version: int = 0) -> Callable[[TaskFactory], TaskFa
         TASK_VERSIONS[(name, version)] = factory
         if max(v for n, v in TASK_VERSIONS if n == name) == version:
             TASKS[name] = factory
+        TASKS.tag(name, **tags)
         return factory
 
     return wrap
+
+
+def task_tag(name: str, tag: str, default: Any = None) -> Any:
+    """A registered task's tag (see :func:`register_task`), or ``default`` (also for unknown names)."""
+    return TASKS.tags(name).get(tag, default) if name in TASKS else default
 
 
 def task_versions(name: str) -> list[int]:
@@ -127,7 +135,7 @@ def control_cost(lengths: np.ndarray, nominal: np.ndarray) -> float:
     return LAMBDA_C * float(np.dot(diff, diff))
 
 
-@register_task("tracking")
+@register_task("tracking", score=("approach", 1.0))
 class Tracking(Task):
     """Roll to a waypoint at offset |delta psi| <= 30 deg from the initial heading, 2 m away."""
 
@@ -198,7 +206,7 @@ class Turning(Task):
         return self.direction * (yaw_after - yaw_before) + self.potential(com_after) - self.potential(com_before)
 
 
-@register_task("turn-ccw")
+@register_task("turn-ccw", score=("yaw_rate_deg_s", 1.0), turn_sign=1.0)
 class TurnCCW(Turning):
     """Counter-clockwise in-place turning (d = +1)."""
 
@@ -206,7 +214,7 @@ class TurnCCW(Turning):
     direction = 1.0
 
 
-@register_task("turn-cw")
+@register_task("turn-cw", score=("yaw_rate_deg_s", 1.0), turn_sign=-1.0)
 class TurnCW(Turning):
     """Clockwise in-place turning (d = -1)."""
 

@@ -52,7 +52,7 @@ class _ServoErrorCost:
         return self.ctrl_weight * float(np.dot(diff, diff))
 
 
-@register_task("tracking", version=1)
+@register_task("tracking", version=1, score=("approach", 1.0))
 class TrackingV1(_ServoErrorCost, Tracking):
     """Roll to a waypoint 3 m away at an offset within +-30 deg of the initial heading (see module docstring)."""
 
@@ -138,7 +138,7 @@ class TurningV1(_ServoErrorCost, Turning):
         return None
 
 
-@register_task("turn-ccw", version=1)
+@register_task("turn-ccw", version=1, score=("yaw_rate_deg_s", 1.0), turn_sign=1.0)
 class TurnCCWV1(TurningV1):
     """Counter-clockwise in-place turning (d = +1)."""
 
@@ -146,7 +146,7 @@ class TurnCCWV1(TurningV1):
     direction = 1.0
 
 
-@register_task("turn-cw", version=1)
+@register_task("turn-cw", version=1, score=("yaw_rate_deg_s", 1.0), turn_sign=-1.0)
 class TurnCWV1(TurningV1):
     """Clockwise in-place turning (d = -1)."""
 

@@ -21,12 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from tensegrity_bench.envs.tasks import TASK_DIM, Tracking, Turning
+from tensegrity_bench.envs.tasks import TASK_DIM, Tracking, Turning, task_tag
 from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
 from tensegrity_bench.evaluation import metrics, trajectory
 from tensegrity_bench.evaluation.suites import Cell
 
-TURN_SIGN = {"turn-ccw": 1.0, "turn-cw": -1.0}
 PATH_STRIDE = 10  # control steps between the CoM samples a trajectory episode keeps (0.2 s)
 SHARDS = 2  # a cell's episodes always split into this many lockstep batches, whatever the process count
 
@@ -112,15 +111,16 @@ class Episode:
         assert self.waypoints is not None
         waypoint = self.waypoints[self.next_waypoint]
         self.env.task.set_goal(self.path[-1], waypoint)  # type: ignore[attr-defined]  # a Tracking task
-        turning = self.primitive if self.primitive in TURN_SIGN else None
+        turning = self.primitive if task_tag(self.primitive, "turn_sign") else None
         planner = self.hooks.planner or trajectory.plan
         self.primitive = planner(self.path[-1], self.yaw, waypoint, turning)
 
     def _as_primitive(self, obs: Any) -> Any:
         """Give the observation the task vector of the primitive about to act (trajectory mode)."""
-        if self.primitive not in TURN_SIGN or self.cell.trajectory is None:
+        sign = task_tag(self.primitive, "turn_sign")
+        if sign is None or self.cell.trajectory is None:
             return obs
-        vector = np.array([TURN_SIGN[self.primitive], 0.0], dtype=np.float32)
+        vector = np.array([sign, 0.0], dtype=np.float32)
         if isinstance(obs, dict):
             obs["nodes"][:, -TASK_DIM:] = vector
         else:

@@ -22,7 +22,8 @@ from tensegrity_bench.envs.versions import EPISODE_STEPS
 from tensegrity_bench.perturbations import PERTURBATIONS
 from tensegrity_bench.registry import Registry
 
-TASKS = ("tracking", "turn-ccw", "turn-cw")
+PRIMITIVES = ("tracking", "turn-ccw", "turn-cw")  # the paper's primitives: every fixed suite is built of them
+TASKS = PRIMITIVES  # its old name
 TRACKING_OFFSETS_DEG = (-30.0, -15.0, 0.0, 15.0, 30.0)  # waypoint offsets of the nominal suite (paper Fig. 5a)
 QUICK_EPISODES = 2
 QUICK_STEPS = 100
