@@ -117,8 +117,10 @@ class Episode:
 
     def _as_primitive(self, obs: Any) -> Any:
         """Give the observation the task vector of the primitive about to act (trajectory mode)."""
+        if self.cell.trajectory is None:
+            return obs
         sign = task_tag(self.primitive, "turn_sign")
-        if sign is None or self.cell.trajectory is None:
+        if sign is None:
             return obs
         vector = np.array([sign, 0.0], dtype=np.float32)
         if isinstance(obs, dict):
