@@ -11,6 +11,12 @@ class UserError(Exception):
     """A bad input from the user: the message says what was expected. Nothing has been written."""
 
 
+def check_new_file(path: Path, overwrite: bool, kind: str, option: str = "--out") -> None:
+    """Refuse to replace an existing ``path`` unless ``overwrite`` (what a user made is never lost)."""
+    if path.exists() and not overwrite:
+        raise UserError(f"{path} exists ({kind} are never replaced silently): give {option} FILE, or --overwrite")
+
+
 def check_writable_dir(directory: Path, option: str) -> None:
     """Refuse a directory we could not write into before doing any work, creating nothing.
 

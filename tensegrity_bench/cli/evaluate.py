@@ -9,7 +9,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from tensegrity_bench.cli.errors import UserError, check_writable_dir
+from tensegrity_bench.cli.errors import UserError, check_new_file, check_writable_dir
 from tensegrity_bench.cli.progress import progress_bar
 
 HEADLINE = {  # the metrics shown in the summary table, per task
@@ -136,8 +136,7 @@ def eval_cmd(
     out = out or Path("results") / f"{chosen.name}-{name}{'-quick' if quick else ''}.json"
     if out.is_dir():
         raise UserError(f"--out {out} is a directory; give a file name")
-    if out.exists() and not overwrite:
-        raise UserError(f"{out} exists (results are never replaced silently): give --out FILE, or --overwrite")
+    check_new_file(out, overwrite, "results")
     check_writable_dir(out.parent, "--out")
 
     total = sum(c.episodes * c.steps for c in chosen.cells)

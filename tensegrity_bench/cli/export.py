@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from tensegrity_bench.cli.errors import UserError, check_writable_dir
+from tensegrity_bench.cli.errors import UserError, check_new_file, check_writable_dir
 
 
 def export_cmd(
@@ -25,8 +25,7 @@ def export_cmd(
 
     if onnx.suffix != ".onnx":
         raise UserError(f"--onnx must name a .onnx file, got {onnx}")
-    if onnx.exists() and not overwrite:
-        raise UserError(f"{onnx} exists: give another --onnx, or --overwrite")
+    check_new_file(onnx, overwrite, "policy files", "--onnx")
     check_writable_dir(onnx.parent, "--onnx")
     try:
         loaded = Policy(policy)

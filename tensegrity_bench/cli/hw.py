@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from tensegrity_bench.cli.errors import UserError, check_writable_dir
+from tensegrity_bench.cli.errors import UserError, check_new_file, check_writable_dir
 from tensegrity_bench.evaluation.suites import PRIMITIVES
 
 if TYPE_CHECKING:
@@ -61,8 +61,7 @@ def hw_eval_cmd(
     except PolicyError as err:
         raise UserError(str(err)) from None
     out = out or Path("results") / f"hardware-{name}{'-twin' if twin else ''}.json"
-    if out.exists() and not overwrite:
-        raise UserError(f"{out} exists (results are never replaced silently): give --out FILE, or --overwrite")
+    check_new_file(out, overwrite, "results")
     check_writable_dir(out.parent, "--out")
     log = log or (Path(robot.log) if robot.log else out.with_name(out.stem + ".log.jsonl"))
     try:

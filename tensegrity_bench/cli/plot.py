@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from tensegrity_bench.cli.errors import UserError, check_writable_dir
+from tensegrity_bench.cli.errors import UserError, check_new_file, check_writable_dir
 
 app = typer.Typer(help="Figures from runs and results (written to results/figures/).", no_args_is_help=True)
 FIGURES = Path("results") / "figures"
@@ -18,8 +18,7 @@ Overwrite = Annotated[bool, typer.Option(help="Replace an existing figure (commi
 
 def _writable(out: Path, overwrite: bool) -> None:
     check_writable_dir(out.parent, "--out")
-    if out.exists() and not overwrite:
-        raise UserError(f"{out} exists (figures are never replaced silently): give --out FILE, or --overwrite")
+    check_new_file(out, overwrite, "figures")
 
 
 def _same_kind(paths: list[Path], data: list[dict]) -> None:
