@@ -43,6 +43,7 @@ from tensegrity_bench.atomic import atomic_path
 from tensegrity_bench.envs.tasks import task_tag
 from tensegrity_bench.evaluation.results import ResultsError, read_results
 from tensegrity_bench.evaluation.suites import Suite, get_suite, suite_of
+from tensegrity_bench.evaluation.trajectory import TRAJECTORIES
 from tensegrity_bench.provenance import sha256_of
 
 COLUMNS = (
@@ -78,8 +79,6 @@ TRAJECTORY_SCORE = ("waypoints_reached", 1.0)
 
 def score_of(task: str) -> tuple[str, float]:
     """(metric, sign) a cell of ``task`` (or of a trajectory) is ranked by."""
-    from tensegrity_bench.evaluation.trajectory import TRAJECTORIES
-
     if task in TRAJECTORIES:
         return TRAJECTORY_SCORE
     return tuple(task_tag(task, "score", ("return", 1.0)))  # type: ignore[return-value]

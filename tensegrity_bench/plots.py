@@ -54,6 +54,11 @@ def _curve(run: Path) -> tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarra
     return config, s, w, r
 
 
+def _algo(config: dict[str, Any]) -> str:
+    """A run's algorithm as the policy files name it (g-sac-N, m-sac, td3, ppo)."""
+    return f"g-sac-{config['layers']}" if config["algo"] == "g-sac" else str(config["algo"])
+
+
 def _run_kind(config: dict[str, Any]) -> tuple[int, str, int]:
     """What makes runs of one algo and task comparable: task version, task keywords, budget."""
     kwargs = json.dumps(config.get("task_kwargs") or {}, sort_keys=True)
@@ -95,13 +100,11 @@ def learning_curves(runs: Sequence[Path], out: Path) -> Path:
     configs = {run: _curve(run) for run in runs}
     kinds: dict[tuple[str, str], set[tuple[Any, ...]]] = {}
     for config, *_ in configs.values():
-        algo = f"g-sac-{config['layers']}" if config["algo"] == "g-sac" else config["algo"]
-        kinds.setdefault((config["task"], algo), set()).add(_run_kind(config))
+        kinds.setdefault((config["task"], _algo(config)), set()).add(_run_kind(config))
     for run, (config, steps, wall, ret) in configs.items():
         if len(steps) == 0:
             raise ValueError(f"{run} has no finished episode yet")
-        algo = f"g-sac-{config['layers']}" if config["algo"] == "g-sac" else config["algo"]
-        label = algo
+        algo = label = _algo(config)
         if len(kinds[(config["task"], algo)]) > 1:  # say what tells this line from the algo's others
             version, kwargs, budget = _run_kind(config)
             label += f" v{version} {budget // 1000}k" + "".join(f" {k}={v}" for k, v in json.loads(kwargs).items())

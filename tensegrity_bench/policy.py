@@ -165,12 +165,12 @@ class Policy:
             raise PolicyError("call bind(env) before act()")
         try:
             if self._onnx is not None:
-                actions = np.asarray(self._onnx(self._feeds(obs)), dtype=np.float32)
+                out = self._onnx(self._feeds(obs))
             elif self.meta.obs_mode == "flat":
-                actions = self.module(_tensor(obs)).detach().cpu().numpy().astype(np.float32, copy=False)
+                out = self.module(_tensor(obs)).detach().cpu().numpy()
             else:
-                out = self.module(_tensor(obs["nodes"]), _tensor(obs["edges"]), *self._graph)
-                actions = out.detach().cpu().numpy().astype(np.float32, copy=False)
+                out = self.module(_tensor(obs["nodes"]), _tensor(obs["edges"]), *self._graph).detach().cpu().numpy()
+            actions = np.asarray(out, dtype=np.float32)
         except Exception as err:
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             raise PolicyError(f"{self.path.name} failed on the env's observation: {first}") from None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -20,6 +21,11 @@ class ReplayBuffer:
         self.terminated = np.zeros(capacity, dtype=np.float32)
         self.pos = 0
         self.size = 0
+
+    @classmethod
+    def for_env(cls, capacity: int, env: Any) -> ReplayBuffer:
+        """A buffer sized for a flat env's observations and actions."""
+        return cls(capacity, int(np.prod(env.observation_space.shape)), int(env.action_space.shape[0]))
 
     def add(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray, terminated: bool) -> None:
         i = self.pos

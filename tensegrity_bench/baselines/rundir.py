@@ -42,11 +42,11 @@ def write_config(run: Path, config: Any) -> None:
     if (run / MARKER).exists():
         raise RunDirError(f"{run} already holds a run; use --resume {run} to continue it or choose another --out")
     run.mkdir(parents=True, exist_ok=True)
-    (run / MARKER).write_text(json.dumps(asdict(config), indent=1, sort_keys=True) + "\n")
+    rewrite_config(run, config)
 
 
 def rewrite_config(run: Path, config: Any) -> None:
-    """Replace an existing run's config.json atomically (a resumed run given a new budget)."""
+    """Write ``run``'s config.json atomically (also for a resumed run given a new budget)."""
     with atomic_path(run / MARKER) as tmp:
         tmp.write_text(json.dumps(asdict(config), indent=1, sort_keys=True) + "\n")
 
@@ -147,6 +147,17 @@ class TensorBoard:
     def close(self) -> None:
         if self.writer is not None:
             self.writer.close()
+
+
+def snapshot_due(config: Any, step: int) -> bool:
+    """Whether a run with ``config.snapshot_every`` writes a policy snapshot at ``step`` (not the final one)."""
+    return bool(config.snapshot_every) and step % config.snapshot_every == 0 and step < config.steps
+
+
+def snapshot_path(run: Path, step: int) -> Path:
+    """``run/snapshots/policy-STEP.pt`` (the folder made on first use)."""
+    (run / "snapshots").mkdir(exist_ok=True)
+    return run / "snapshots" / f"policy-{step}.pt"
 
 
 def new_staging(run: Path) -> Path:

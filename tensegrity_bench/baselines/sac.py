@@ -108,12 +108,13 @@ class SACAgent:
         edits to the source during a long run cannot break the export at its end.
         """
         if self._policy_module is None:
-            actor: Any = self.actor
-            module: nn.Module = (
-                ExportedGraphPolicy(actor.actor) if self.config.algo == "g-sac" else ExportedFlatPolicy(actor)
-            )
-            self._policy_module = torch.jit.script(module.eval())
+            self._policy_module = torch.jit.script(self.policy_nn().eval())
         return self._policy_module
+
+    def policy_nn(self) -> nn.Module:
+        """The policy-file module as plain PyTorch (for exporters that trace Python), sharing the parameters."""
+        actor: Any = self.actor
+        return ExportedGraphPolicy(actor.actor) if self.config.algo == "g-sac" else ExportedFlatPolicy(actor)
 
     def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """tanh-squashed Gaussian action and its log-probability (with the tanh Jacobian)."""
@@ -235,14 +236,7 @@ def export_onnx(agent: SACAgent, path: Path, name: str, morphology: str = "") ->
     """The same policy as :func:`export`, as an ONNX policy file (tensegrity_bench.onnx_policy)."""
     from tensegrity_bench.onnx_policy import export_onnx as write_onnx
 
-    actor: Any = agent.actor
-    module = ExportedGraphPolicy(actor.actor) if agent.config.algo == "g-sac" else ExportedFlatPolicy(actor)
-    return write_onnx(module, path, _meta(agent, name, morphology))
-
-
-def _dims(env: Any) -> tuple[int, int]:
-    """(observation, action) sizes of a flat env, for its replay buffer."""
-    return int(np.prod(env.observation_space.shape)), int(env.action_space.shape[0])
+    return write_onnx(agent.policy_nn(), path, _meta(agent, name, morphology))
 
 
 def _episode_seed(seed: int, episode: int, stream: int = 0) -> int:
@@ -269,7 +263,7 @@ def train(
     agent = SACAgent(config, env)
     agent.policy_module()  # scripted now: fails before training, immune to source edits during the run
     digest = env.unwrapped.morphology.digest  # type: ignore[attr-defined]
-    buffer = ReplayBuffer(min(config.buffer_size, config.steps), *_dims(env))
+    buffer = ReplayBuffer.for_env(min(config.buffer_size, config.steps), env)
     rng = np.random.default_rng(config.seed)
     step = episode = 0
     wall_offset = 0.0
@@ -323,9 +317,8 @@ def train(
                 on_progress(step, sps, float(np.mean(recent)))
             obs, _ = env.reset(seed=_episode_seed(config.seed, episode))
             ep_return, ep_len = 0.0, 0
-        if config.snapshot_every and step % config.snapshot_every == 0 and step < config.steps:
-            (run / "snapshots").mkdir(exist_ok=True)
-            export(agent, run / "snapshots" / f"policy-{step}.pt", f"{run.name}@{step}", digest)
+        if rundir.snapshot_due(config, step):
+            export(agent, rundir.snapshot_path(run, step), f"{run.name}@{step}", digest)
         if step % config.eval_every == 0 or step == config.steps:
             eval_return = evaluate_return(agent, eval_env, _episode_seed(config.seed, step, 1))
             curve.append(

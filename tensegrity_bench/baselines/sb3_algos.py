@@ -51,6 +51,11 @@ class SB3Config:
     tbench_version: str = field(default=__version__)
 
 
+def _tb_dir(tensorboard: Path | None) -> str | None:
+    """SB3's ``tensorboard_log`` argument: the folder as text, or None for no TensorBoard."""
+    return None if tensorboard is None else str(tensorboard)
+
+
 def _make_model(config: SB3Config, env: gym.Env, tensorboard: Path | None = None) -> Any:
     from stable_baselines3 import PPO, TD3
 
@@ -60,7 +65,7 @@ def _make_model(config: SB3Config, env: gym.Env, tensorboard: Path | None = None
         "gamma": config.gamma,
         "batch_size": config.batch_size,
         "seed": config.seed,
-        "tensorboard_log": None if tensorboard is None else str(tensorboard),
+        "tensorboard_log": _tb_dir(tensorboard),
     }
     if config.algo == "ppo":
         return PPO("MlpPolicy", env, n_steps=config.n_steps, policy_kwargs={"net_arch": net}, verbose=0, **common)
@@ -95,7 +100,7 @@ def train_sb3(
     cls: Any = PPO if config.algo == "ppo" else TD3
     ckpt = run / "checkpoint"
     if resume:
-        model = cls.load(ckpt / "model.zip", env=env, tensorboard_log=None if tensorboard is None else str(tensorboard))
+        model = cls.load(ckpt / "model.zip", env=env, tensorboard_log=_tb_dir(tensorboard))
         if config.algo == "td3":
             model.load_replay_buffer(ckpt / "replay.pkl")
         state = torch.load(ckpt / "state.pt", weights_only=False)
@@ -134,12 +139,10 @@ def train_sb3(
                 if on_progress is not None:
                     on_progress(step, sps, float(np.mean(self.recent)))
                 self.ep_return, self.ep_len = 0.0, 0
-                if config.algo != "ppo" and now - self.last_ckpt > 60 * config.checkpoint_minutes:
-                    _checkpoint(run, self.model, config, step, self.episode, wall_offset + now - start)
-                    self.last_ckpt = now
-            if config.snapshot_every and step % config.snapshot_every == 0 and step < config.steps:
-                (run / "snapshots").mkdir(exist_ok=True)
-                path = run / "snapshots" / f"policy-{step}.pt"
+                if config.algo != "ppo":  # TD3: between episodes
+                    self._checkpoint_if_due(step, now)
+            if rundir.snapshot_due(config, step):
+                path = rundir.snapshot_path(run, step)
                 export_sb3(self.model, path, config.task, config.bars, f"{run.name}@{step}", config.version, digest)
             if step % config.eval_every == 0:
                 curve.append(
@@ -153,8 +156,12 @@ def train_sb3(
             # PPO checkpoints only between rollouts (after the update, before collecting the next): a
             # resumed run then collects whole rollouts from a rollout boundary and ends on the same
             # step as an unbroken one, instead of losing a half-collected rollout and overrunning.
-            step, now = int(self.model.num_timesteps), time.perf_counter()
-            if config.algo == "ppo" and step > done_steps and now - self.last_ckpt > 60 * config.checkpoint_minutes:
+            step = int(self.model.num_timesteps)
+            if config.algo == "ppo" and step > done_steps:
+                self._checkpoint_if_due(step, time.perf_counter())
+
+        def _checkpoint_if_due(self, step: int, now: float) -> None:
+            if now - self.last_ckpt > 60 * config.checkpoint_minutes:
                 _checkpoint(run, self.model, config, step, self.episode, wall_offset + now - start)
                 self.last_ckpt = now
 

@@ -23,7 +23,7 @@ import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 
 from tensegrity_bench.baselines.replay import ReplayBuffer
-from tensegrity_bench.baselines.sac import SACAgent, SACConfig, _dims, export
+from tensegrity_bench.baselines.sac import SACAgent, SACConfig, export
 from tensegrity_bench.bench import machine
 
 ENV_ID = "tbench/Tracking-v1"  # the default task; every side steps it
@@ -37,7 +37,7 @@ def _sac_steps_per_s(algo: str, steps: int, naive: bool = False, layers: int = 2
     if algo == "g-sac":
         actor: Any = agent.actor
         actor.actor.fused &= fused
-    buffer = ReplayBuffer(WARMUP_STEPS + steps + 1, *_dims(env))
+    buffer = ReplayBuffer.for_env(WARMUP_STEPS + steps + 1, env)
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=0)
 
@@ -85,7 +85,7 @@ def _update_floor(steps: int) -> dict[str, float]:
     """One G-SAC-2 update's measured time against the time of its own matrix products alone."""
     env = gym.make(ENV_ID, bars=3)
     agent = SACAgent(SACConfig(algo="g-sac"), env)
-    buffer = ReplayBuffer(WARMUP_STEPS, *_dims(env))
+    buffer = ReplayBuffer.for_env(WARMUP_STEPS, env)
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=0)
     for _ in range(WARMUP_STEPS):

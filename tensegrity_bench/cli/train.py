@@ -84,6 +84,8 @@ def train(
 
     if threads is not None and threads < 1:
         raise UserError(f"--threads must be >= 1, got {threads}")
+    if snapshot_every is not None and snapshot_every < 0:
+        raise UserError(f"--snapshot-every must be >= 0 (0: no snapshots), got {snapshot_every}")
     if tensorboard is not None:
         import importlib.util
 
@@ -103,8 +105,6 @@ def train(
             raise UserError(str(err)) from None
         changes: dict[str, int] = {}  # a new budget or snapshot interval is part of the run: config.json records it
         if snapshot_every is not None and snapshot_every != config.snapshot_every:
-            if snapshot_every < 0:
-                raise UserError(f"--snapshot-every must be >= 0 (0: no snapshots), got {snapshot_every}")
             changes["snapshot_every"] = snapshot_every
         if steps is not None and steps != config.steps:
             if steps <= done:
@@ -138,8 +138,6 @@ def train(
         if steps < 1:
             raise UserError(f"--steps must be >= 1, got {steps}")
         snapshot_every = snapshot_every or 0
-        if snapshot_every < 0:
-            raise UserError(f"--snapshot-every must be >= 0 (0: no snapshots), got {snapshot_every}")
         if morphology is not None:
             from tensegrity_bench.morphology import MorphologyError, load_morphology_file
 

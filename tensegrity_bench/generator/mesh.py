@@ -9,7 +9,6 @@ z up, at the settled ``home`` keyframe.
 
 from __future__ import annotations
 
-import io
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -86,6 +85,4 @@ def mesh_scene(morph: Morphology) -> Any:
 
 def mesh_glb(morph: Morphology) -> bytes:
     """The scene of :func:`mesh_scene` as binary glTF (``.glb``) bytes."""
-    buf = io.BytesIO()
-    buf.write(mesh_scene(morph).export(file_type="glb"))
-    return buf.getvalue()
+    return bytes(mesh_scene(morph).export(file_type="glb"))
