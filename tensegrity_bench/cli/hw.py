@@ -63,7 +63,8 @@ def hw_eval_cmd(
     out = out or Path("results") / f"hardware-{name}{'-twin' if twin else ''}.json"
     check_new_file(out, overwrite, "results")
     check_writable_dir(out.parent, "--out")
-    log = log or (Path(robot.log) if robot.log else out.with_name(out.stem + ".log.jsonl"))
+    if log is None and not robot.log:  # hw_eval takes the config's [log] path where it names one
+        log = out.with_name(out.stem + ".log.jsonl")
     try:
         results = hw_eval(policy, config, task, duration, twin=twin, dry_run=dry_run, log_path=log)
     except (PolicyError, RuntimeError) as err:
