@@ -26,14 +26,14 @@ def _normalised(name: str) -> str:
 
 
 def canonical(name: str) -> str:
-    """The registry's spelling of ``name`` (``GSAC2`` -> ``g-sac-2``), else ``name`` normalised."""
+    """The registry's spelling of ``name`` (``GSAC2`` -> ``g-sac-2``), else ``name`` normalised.
+
+    A name matches a registered algorithm or one of its ``aliases`` when they agree with case,
+    spaces, underscores and dashes ignored.
+    """
     text = _normalised(name)
-    match = re.fullmatch(r"g-?sac-?([123])", text)
-    if match:
-        return f"g-sac-{match.group(1)}"
-    if re.fullmatch(r"m-?sac", text):
-        return "m-sac"
+    bare = text.replace("-", "")
     for algo in ALGOS:
-        if text == algo or text in ALGOS.tags(algo).get("aliases", ()):
+        if bare in {n.replace("-", "") for n in (algo, *ALGOS.tags(algo).get("aliases", ()))}:
             return algo
     return text
