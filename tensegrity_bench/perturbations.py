@@ -5,13 +5,17 @@ The paper's five families (Sec. V-D) are registered here; a user package adds it
 perturbation works for any N and several can act on one env (``perturbations=[("slope", 10),
 ("obs_noise", 0.05)]``). Hooks, each optional:
 
-* ``reset(env, rng)``: after the robot is placed, before the first observation (model edits);
-* ``before_step(env, t)``: before each control step, ``t`` the episode time in s;
+* ``reset(robot, rng)``: at the start of an episode, before the robot is placed and settled (model
+  edits on ``robot.model``, per-episode draws);
+* ``before_step(robot, t)``: before each control step, ``t`` the episode time in s;
 * ``observe_caps(caps, rng)``: the end-cap positions the policy sees (noise);
 * ``actuate(lengths, rng)``: the lengths sent to the motors (bias); the control cost still uses
   the policy's command.
 
-Model edits are undone when the env resets, so episodes never leak into each other.
+Hooks receive the robot (:class:`~tensegrity_bench.envs.robot.Robot`), not the env; hooks written
+against the old ``(env, ...)`` signature still get the env, with a DeprecationWarning, for one
+release. Every model field is restored when the env resets (``Robot.restore_model``), so a
+perturbation's edits, whatever fields they touch, never leak into the next episode.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ import numpy as np
 from tensegrity_bench.registry import Registry
 
 if TYPE_CHECKING:
-    from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
+    from tensegrity_bench.envs.robot import Robot
 
 
 class Perturbation:
@@ -35,10 +39,10 @@ class Perturbation:
     name: str = ""
     level: Any = None
 
-    def reset(self, env: TensegrityEnv, rng: np.random.Generator) -> None:
+    def reset(self, robot: Robot, rng: np.random.Generator) -> None:
         """Edit the model or draw per-episode values."""
 
-    def before_step(self, env: TensegrityEnv, t: float) -> None:
+    def before_step(self, robot: Robot, t: float) -> None:
         """Time-varying edits, before each control step."""
 
     def observe_caps(self, caps: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -84,10 +88,6 @@ def make_perturbation(name: str, level: Any) -> Perturbation:
     return pert
 
 
-def _passive(env: TensegrityEnv) -> np.ndarray:
-    return np.flatnonzero(env.robot.nominal_tendon_stiffness > 0)
-
-
 @register_perturbation("stiffness", levels=(30.0, 100.0, 300.0, 450.0, 800.0, 1200.0), unit="N/m")
 class Stiffness(Perturbation):
     """Cross-cable stiffness set to ``level`` N/m (nominal 450); rest lengths unchanged."""
@@ -97,8 +97,8 @@ class Stiffness(Perturbation):
             raise ValueError(f"stiffness level must be > 0 N/m, got {level}")
         self.stiffness = float(level)
 
-    def reset(self, env: TensegrityEnv, rng: np.random.Generator) -> None:
-        env.robot.model.tendon_stiffness[_passive(env)] = self.stiffness
+    def reset(self, robot: Robot, rng: np.random.Generator) -> None:
+        robot.model.tendon_stiffness[robot.passive_tendons] = self.stiffness
 
 
 @register_perturbation("obs_noise", levels=(0.0, 0.01, 0.05, 0.1, 0.15, 0.25), unit="m")
@@ -127,12 +127,12 @@ class Slope(Perturbation):
             raise ValueError(f"slope level must be in [0, 90) degrees, got {level}")
         self.angle = math.radians(float(level))
 
-    def reset(self, env: TensegrityEnv, rng: np.random.Generator) -> None:
+    def reset(self, robot: Robot, rng: np.random.Generator) -> None:
         downhill = rng.uniform(-math.pi, math.pi)
-        g = float(np.linalg.norm(env.robot.nominal_gravity))
+        g = float(np.linalg.norm(robot.nominal_gravity))
         tilt = g * math.sin(self.angle)
         gravity = (tilt * math.cos(downhill), tilt * math.sin(downhill), -g * math.cos(self.angle))
-        env.robot.model.opt.gravity[:] = gravity
+        robot.model.opt.gravity[:] = gravity
 
 
 @register_perturbation(
@@ -150,14 +150,14 @@ class DynamicStiffness(Perturbation):
         self.amplitude, self.freq = amplitude, freq
         self.phase = 0.0
 
-    def reset(self, env: TensegrityEnv, rng: np.random.Generator) -> None:
+    def reset(self, robot: Robot, rng: np.random.Generator) -> None:
         self.phase = float(rng.uniform(0, 2 * math.pi))
-        self.before_step(env, 0.0)
+        self.before_step(robot, 0.0)
 
-    def before_step(self, env: TensegrityEnv, t: float) -> None:
-        idx = _passive(env)
+    def before_step(self, robot: Robot, t: float) -> None:
+        idx = robot.passive_tendons
         scale = 1.0 + self.amplitude * math.sin(2 * math.pi * self.freq * t + self.phase)
-        env.robot.model.tendon_stiffness[idx] = env.robot.nominal_tendon_stiffness[idx] * scale
+        robot.model.tendon_stiffness[idx] = robot.nominal_tendon_stiffness[idx] * scale
 
 
 @register_perturbation("actuation_bias", levels=(0.02, 0.06, 0.15), unit="m")
@@ -170,9 +170,9 @@ class ActuationBias(Perturbation):
         self.sigma = float(level)
         self.bias = np.zeros(0)
 
-    def reset(self, env: TensegrityEnv, rng: np.random.Generator) -> None:
-        self.bias = rng.normal(0.0, self.sigma, size=env.robot.n_act)
-        self._low, self._high = env.robot.length_min, env.robot.length_max
+    def reset(self, robot: Robot, rng: np.random.Generator) -> None:
+        self.bias = rng.normal(0.0, self.sigma, size=robot.n_act)
+        self._low, self._high = robot.length_min, robot.length_max
 
     def actuate(self, lengths: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         return np.clip(lengths + self.bias, self._low, self._high)

@@ -15,7 +15,7 @@ import torch
 from tensegrity_bench.hardware.bus import MotorBus
 from tensegrity_bench.hardware.codec import MITCodec, MITRanges, float_to_uint, uint_to_float
 from tensegrity_bench.hardware.config import HardwareConfigError, load_config
-from tensegrity_bench.hardware.mocap import UdpMocap, pack_frame, send_frame, unpack_frame
+from tensegrity_bench.hardware.mocap import MocapSource, UdpMocap, pack_frame, send_frame, unpack_frame
 from tensegrity_bench.hardware.run import free_udp_port, hw_eval
 from tensegrity_bench.hardware.safety import CommandFilter, Watchdog
 from tensegrity_bench.morphology import load_morphology
@@ -381,3 +381,71 @@ def test_a_bus_that_cannot_open_is_one_error_line(tmp_path: Path, monkeypatch, c
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("error: cannot open CAN bus socketcan:tbench-missing0") and err.count("\n") == 1
     assert not out.exists() and not (tmp_path / "log.jsonl").exists()
+
+
+class _ReplayMocap(MocapSource):
+    """A recorded stream of end caps, one frame per read (reset reads one, every step one)."""
+
+    def __init__(self, frames: list[np.ndarray], markers: dict[int, int]) -> None:
+        self.frames, self.markers = list(frames), markers
+
+    def latest(self):
+        caps = self.frames.pop(0)
+        self.received = time.monotonic()
+        return self.received, {m: caps[c] for m, c in self.markers.items()}
+
+
+class _ReplayMotors(MotorBus):
+    """A dry-run bus whose motors report the recorded cable lengths, one set per step."""
+
+    def __init__(self, config, lengths: list[np.ndarray]) -> None:
+        super().__init__(config, None, ACTUATORS, dry_run=True)
+        self.lengths = list(lengths)
+
+    def measured_lengths(self) -> np.ndarray:
+        return self.lengths.pop(0)
+
+
+@pytest.mark.parametrize("task", ["tracking", "turn-ccw"])
+def test_the_hardware_env_rewards_and_info_equal_the_sims_on_one_state_stream(task: str) -> None:
+    """One env step for both: the sim's caps and cable lengths replayed as MoCap and motor replies."""
+    from dataclasses import replace
+
+    from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
+    from tensegrity_bench.hardware.env import HardwareEnv
+
+    # Standing still is judged on MoCap-estimated speeds on hardware (the sim has exact ones): not compared here.
+    kwargs = {"stop_speed": -1.0} if task.startswith("turn") else {}
+    sim = TensegrityEnv(task=task, **kwargs)
+    actions = np.random.default_rng(4).uniform(-1, 1, (40, 6)).astype(np.float32)
+    _, sim_start = sim.reset(seed=3, options={"offset": 0.3})
+    frames, lengths, sim_steps = [sim.robot.caps().copy()], [], []
+    for a in actions:
+        _, reward, terminated, _, info = sim.step(a)
+        frames.append(sim.robot.caps().copy())
+        lengths.append(info["active_length"].copy())
+        sim_steps.append((reward, terminated, info))
+    # No clamping or slew limit between the policy and the motors: the sim has none either.
+    config = replace(load_config(EXAMPLE, ACTUATORS), length_min=0.0, length_max=10.0, slew_m_per_s=1e6, stale_s=1.0)
+    mocap, motors = _ReplayMocap(frames, config.markers), _ReplayMotors(config, lengths)
+    hw = HardwareEnv(config, motors, mocap, task=task, **kwargs)
+    _, hw_start = hw.reset(seed=3, options={"offset": 0.3})
+
+    def same(a: dict, b: dict) -> None:
+        assert a.keys() == b.keys()
+        for key in a:
+            assert np.allclose(a[key], b[key], rtol=0, atol=1e-9), key
+
+    same(sim_start, hw_start)
+    for a, (reward, terminated, info) in zip(actions, sim_steps, strict=True):
+        _, hw_reward, hw_terminated, _, hw_info = hw.step(a)
+        assert hw_reward == pytest.approx(reward, abs=1e-9)
+        assert hw_terminated == terminated
+        same(
+            {k: v for k, v in info.items() if k != "termination"},
+            {k: v for k, v in hw_info.items() if k != "termination"},
+        )
+        if terminated:
+            break
+    assert not mocap.frames or terminated
+    assert any(abs(r) > 1e-3 for r, _, _ in sim_steps)  # the stream moved: the comparison has teeth

@@ -127,6 +127,7 @@ def test_a_users_model_edits_are_undone_at_the_next_reset() -> None:
     """Friction, masses and a cable's stiffness edited by a plugin perturbation leave no trace."""
     import mujoco
 
+    from tensegrity_bench.envs.robot import Robot
     from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
     from tensegrity_bench.perturbations import PERTURBATIONS, Perturbation, register_perturbation
 
@@ -140,15 +141,15 @@ def test_a_users_model_edits_are_undone_at_the_next_reset() -> None:
             def __init__(self, level: object) -> None:
                 self.episodes = 0
 
-            def reset(self, env: TensegrityEnv, rng: np.random.Generator) -> None:
+            def reset(self, robot: Robot, rng: np.random.Generator) -> None:
                 self.episodes += 1
                 if self.episodes == 1:
-                    model = env.robot.model
+                    model = robot.model
                     model.geom_friction[:, 0] = 0.2
                     model.body_mass[1:] *= 3.0
                     model.tendon_stiffness[0] = 50.0
                     model.opt.timestep = 0.0011
-                    mujoco.mj_setConst(model, env.robot.data)
+                    mujoco.mj_setConst(model, robot.data)
 
     edited, clean = TensegrityEnv(task="turn-ccw", perturbations=[(name, 1)]), TensegrityEnv(task="turn-ccw")
     actions = np.random.default_rng(0).uniform(-1, 1, (40, 6)).astype(np.float32)
@@ -162,3 +163,23 @@ def test_a_users_model_edits_are_undone_at_the_next_reset() -> None:
             env.step(a)
     assert np.array_equal(edited.robot.data.qpos, clean.robot.data.qpos)
     assert np.array_equal(edited.robot.data.qvel, clean.robot.data.qvel)
+
+
+def test_a_hook_written_against_the_env_still_gets_the_env_with_a_warning() -> None:
+    """Perturbations of the old ``reset(env, rng)`` signature keep working for one release."""
+    from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
+
+    seen: list[object] = []
+
+    class Legacy(Perturbation):
+        def reset(self, env: object, rng: np.random.Generator) -> None:
+            seen.append(env)
+
+        def before_step(self, robot: object, t: float) -> None:
+            seen.append(robot)
+
+    with pytest.warns(DeprecationWarning, match=r"reset\(env, \.\.\.\) is deprecated"):
+        env = TensegrityEnv(task="turn-ccw", perturbations=[Legacy()])
+    env.reset(seed=0)
+    env.step(np.zeros(6, dtype=np.float32))
+    assert seen == [env, env.robot]

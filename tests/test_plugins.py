@@ -36,8 +36,8 @@ class Heavy(Perturbation):
     def __init__(self, level):
         self.scale = level
 
-    def reset(self, env, rng):
-        env.robot.model.opt.gravity[:] = env.robot.nominal_gravity * self.scale
+    def reset(self, robot, rng):
+        robot.model.opt.gravity[:] = robot.nominal_gravity * self.scale
 
 
 @register_perturbation("heavy", levels=(1.5,), unit="x gravity")

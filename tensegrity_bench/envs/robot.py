@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from tensegrity_bench._mujoco import mujoco
+from tensegrity_bench.envs.geometry import ActionMap, CapFrame, heading
 from tensegrity_bench.generator.pose import yaw_matrix
 from tensegrity_bench.morphology import LoadedMorphology
 
@@ -79,24 +80,17 @@ class TorqueSpeedLimit:
         model.actuator_forcerange[:, 0] = self.low
 
 
-def heading(lateral: np.ndarray, sign: float = 1.0) -> float:
-    """Yaw of the forward direction from the lateral axis (right minus left ring centroid), rad.
-
-    ``sign`` +1: lateral x up (v0); -1: the authors' heading (v1), v0's + pi.
-    """
-    return math.atan2(-sign * lateral[0], sign * lateral[1])
-
-
 @functools.lru_cache(maxsize=16)
 def _compiled(xml: str) -> mujoco.MjModel:
     """Compile each MJCF once per process (10 ms); robots take copies (0.3 ms)."""
     return mujoco.MjModel.from_xml_string(xml)
 
 
-class Robot:
+class Robot(CapFrame):
     """A MuJoCo model of an N-bar prism with vectorised accessors for its end caps."""
 
     def __init__(self, morph: LoadedMorphology, heading_sign: float = 1.0) -> None:
+        super().__init__(morph.spec.bars)
         self.morph = morph
         self.spec = morph.spec
         self.bars = morph.spec.bars
@@ -119,9 +113,26 @@ class Robot:
         home = self.model.key("home").id
         self.nominal_length = self.model.key_ctrl[home].copy()  # l0 of the paper's control cost, m
         self.length_min, self.length_max = self.model.actuator_ctrlrange[:, 0], self.model.actuator_ctrlrange[:, 1]
-        self._half_span = 0.5 * (self.length_max - self.length_min)
-        self._mid = self.length_min + self._half_span
+        self.actions = ActionMap(self.length_min, self.length_max)
         self.nominal_tendon_stiffness = self.model.tendon_stiffness.copy()  # N/m, perturbations scale it
+        self.graph = morph.graph
+        members = morph.graph["edges"][0::2]  # edges come in (a -> b, b -> a) pairs: one per member
+        self.passive_tendons = np.array(
+            [self.model.tendon(e["tendon"]).id for e in members if e["type"] == "passive"], dtype=int
+        )  # the cross cables, from the graph: what stiffness perturbations edit
+        # The graph's member distances without touching the caps: a cable's is its MuJoCo tendon
+        # length where the tendon runs cap to cap (v0), a rod's is constant.
+        self._member_distance = np.zeros(len(members))
+        for k, edge in enumerate(members):
+            if "tendon" not in edge:
+                a, b = (self.model.site(f"cap_{n}") for n in (edge["src"], edge["dst"]))
+                if a.bodyid != b.bodyid:
+                    raise ValueError(f"rod edge {edge['id']} joins caps on different bodies")
+                self._member_distance[k] = np.linalg.norm(self.model.site_pos[a.id] - self.model.site_pos[b.id])
+        self._cable_members = np.array([k for k, e in enumerate(members) if "tendon" in e])
+        self._cable_tendons = np.array([self.model.tendon(members[k]["tendon"]).id for k in self._cable_members])
+        self._cables_on_caps = morph.spec.sites_on_axis  # tendon length = cap-to-cap distance
+        self._cable_ends = np.array([(members[k]["src"], members[k]["dst"]) for k in self._cable_members])
         self.nominal_gravity = self.model.opt.gravity.copy()
         # Every field a perturbation (or a user) may edit, live view beside its pristine value: a
         # reset puts all of them back, whatever was edited (0.7 ms at 3 bars beside a 20 ms v1 reset).
@@ -141,10 +152,6 @@ class Robot:
         self._instability = slice(codes[0], codes[-1] + 1)  # a view: cheaper than fancy indexing
         self.substeps = self.spec.substeps
         self.control_dt = self.spec.control_dt
-        # Row 0 averages all caps (centroid), row 1 is right-polygon minus left-polygon centroid.
-        self._frame = np.zeros((2, self.n_caps))
-        self._frame[0] = 1.0 / self.n_caps
-        self._frame[1, 1::2], self._frame[1, 0::2] = 1.0 / self.bars, -1.0 / self.bars
 
     @property
     def has_torque_speed_limit(self) -> bool:
@@ -160,11 +167,6 @@ class Robot:
         """(2N, 3) end-cap linear velocities, m/s (world), from the ``cap_k_vel`` sensors."""
         return self.data.sensordata[self.vel_slice].reshape(self.n_caps, 3)
 
-    def centroid_and_lateral(self, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Centroid of the end caps and the (unnormalised) lateral axis, left to right polygon."""
-        frame = self._frame @ caps
-        return frame[0], frame[1]
-
     def com_xy(self) -> np.ndarray:
         """Centre of mass projected on the ground plane, m."""
         return self.data.subtree_com[0, :2].copy()
@@ -173,6 +175,20 @@ class Robot:
         """Heading of the forward direction, rad in (-pi, pi]: lateral axis x up (v0), or its opposite (v1)."""
         _, lat = self.centroid_and_lateral(self.caps() if caps is None else caps)
         return heading(lat, self.heading_sign)
+
+    def speeds(self) -> np.ndarray:
+        """Joint velocities (m/s and rad/s): what a task's stop-termination reads (a live view)."""
+        return self.data.qvel
+
+    def member_distances(self, caps: np.ndarray) -> np.ndarray:
+        """(M,) cap-to-cap distance of each graph member (edge pair), m; a buffer reused every call."""
+        distance = self._member_distance
+        if self._cables_on_caps:
+            distance[self._cable_members] = self.data.ten_length[self._cable_tendons]
+        else:  # cables end on off-axis sites (v1): the contract's distance is still cap to cap
+            ends = caps[self._cable_ends]
+            distance[self._cable_members] = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+        return distance
 
     def failure(self, max_speed: float) -> str | None:
         """Why the simulation can no longer be trusted, or None.
@@ -190,12 +206,12 @@ class Robot:
 
     # --- actions -----------------------------------------------------------------------------
     def command_lengths(self, action: np.ndarray) -> np.ndarray:
-        """Map actions in [-1, 1] linearly onto [length_min, length_max] (m), clipping outside values."""
-        return self._mid + self._half_span * np.minimum(np.maximum(action, -1.0), 1.0)  # NaN stays NaN
+        """Map actions in [-1, 1] linearly onto [length_min, length_max] (m), clipping; NaN stays NaN."""
+        return self.actions.lengths(action)
 
     def action_for_lengths(self, lengths: np.ndarray) -> np.ndarray:
         """The action in [-1, 1] that commands ``lengths`` (m): the inverse of command_lengths."""
-        return ((np.asarray(lengths) - self._mid) / self._half_span).astype(np.float32)
+        return self.actions.action(lengths)
 
     def step(self, lengths: np.ndarray) -> None:
         """Hold the length commands for one control step (``substeps`` physics steps)."""

@@ -89,6 +89,12 @@ class MotorBus:
             return []
         return [m.cable for m in self.motors if now - self.replied.get(m.can_id, self.first_command) > limit_s]
 
+    def measured_lengths(self) -> np.ndarray | None:
+        """Cable lengths (m, actuator order) from every motor's latest reply, or None until each has answered."""
+        if any(m.can_id not in self.states for m in self.motors):
+            return None
+        return np.array([m.length_of(self.states[m.can_id].position) for m in self.motors])
+
     def hold(self) -> None:
         """The safe state 'hold': command every motor to stay where it was last told to be."""
         if self.last_lengths is not None:

@@ -20,6 +20,8 @@ import can
 import numpy as np
 
 from tensegrity_bench import __version__
+from tensegrity_bench.envs.observation import zero_observation
+from tensegrity_bench.envs.tasks import Tracking, Turning
 from tensegrity_bench.evaluation import metrics
 from tensegrity_bench.evaluation.suites import get_suite
 from tensegrity_bench.hardware.bus import MotorBus, open_bus
@@ -105,15 +107,18 @@ def hw_eval(
     motors = MotorBus(config, bus, actuators, dry_run=dry_run)
     env = HardwareEnv(config, motors, mocap, task=task, obs_mode=policy.meta.obs_mode, log=log)
     policy.bind(env)
+    warm = zero_observation(env.observation_space)  # the first call of a TorchScript module is slow: not in the loop
+    policy.act({k: v[None] for k, v in warm.items()} if isinstance(warm, dict) else warm[None])
     if twin_obj is not None:
         twin_obj.start()
-    path, failure, steps = [], None, 0
+    path, failure, stopped, steps = [], None, None, 0
+    planned = round(duration / env.robot.control_dt)
     try:
         with stop_on_signals(stop):
             obs, info = env.reset(seed=0)
             start, yaw0 = info["com_xy"], info["yaw"]
             path.append(start)
-            for _ in range(round(duration * 50)):
+            for _ in range(planned):
                 if stop.is_set():
                     failure = "stopped by signal"
                     break
@@ -121,8 +126,8 @@ def hw_eval(
                 obs, _, terminated, _, info = env.step(policy.act(batch)[0])
                 path.append(info["com_xy"])
                 steps += 1
-                if terminated:
-                    failure = info.get("failure")
+                if terminated:  # a fault, or the task's own stop (v1: success, standing still)
+                    failure, stopped = info.get("failure"), info.get("termination")
                     break
     finally:
         env.close()
@@ -142,6 +147,7 @@ def hw_eval(
         info.get("yaw", yaw0),
         info.get("target_xy"),
         steps,
+        planned if stopped else steps,
         env,
         failure,
         twin,
@@ -158,17 +164,21 @@ def _results(
     yaw1: float,
     target: np.ndarray | None,
     steps: int,
+    window: int,
     env: HardwareEnv,
     failure: str | None,
     twin: bool,
 ) -> dict[str, Any]:
-    seconds = max(steps, 1) / 50.0
-    if task == "tracking" and target is not None:
+    # As in simulation, a task's own stop ends the motion, not the scoring window.
+    seconds = max(window, 1) * env.robot.control_dt
+    if isinstance(env.task, Tracking) and target is not None:
         values = metrics.tracking_metrics(path, start, target)
+    elif isinstance(env.task, Turning):
+        values = metrics.turning_metrics(yaw0, yaw1, start, path[-1], seconds, env.task.direction)
     else:
-        values = metrics.turning_metrics(yaw0, yaw1, start, path[-1], seconds, 1.0 if task == "turn-ccw" else -1.0)
+        values = {}
     values["speed_m_s"] = float(np.linalg.norm(path[-1] - path[0]) / seconds)
-    late = np.asarray(env.timing) * 1000 if env.timing else np.zeros(1)
+    late = np.asarray(env.robot.timing) * 1000 if env.robot.timing else np.zeros(1)
     return {
         "format": 1, "suite": "hardware", "suite_version": get_suite("hardware").version,
         # A virtual bus reaches no robot: whatever answered on it (sim-robot) is a twin.
@@ -179,7 +189,7 @@ def _results(
         "policy": {"path": str(policy.path), "sha256": policy.sha256, "metadata": policy.meta.__dict__},
         "timing": {"steps": steps, "jitter_ms_p50": float(np.percentile(late, 50)),
                    "jitter_ms_p95": float(np.percentile(late, 95)), "jitter_ms_max": float(late.max()),
-                   "missed_deadlines": env.missed},
+                   "missed_deadlines": env.robot.missed},
         "cells": [{
             "key": f"{task}/{config.bars}bar/none", "task": task, "bars": config.bars, "perturbation": "none",
             "level": None, "episodes": 1, "steps": steps,
