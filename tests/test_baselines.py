@@ -218,16 +218,56 @@ def test_resume_with_a_larger_budget_continues_as_if_it_had_had_it(monkeypatch, 
     assert all(np.array_equal(a[k], b[k]) for k in a.files)
 
 
-def test_ppo_resumed_after_a_kill_ends_on_the_same_step(tmp_path: Path) -> None:
-    """PPO checkpoints at rollout boundaries, so a resumed run does not overrun its budget."""
+def _learning_curve(run: Path) -> list[tuple[str, ...]]:
+    """curve.csv without its timing columns (wall time, steps per second)."""
+    with (run / "curve.csv").open(newline="") as fh:
+        return [(r["step"], r["episodic_return"], r["episode_length"], r["eval_return"]) for r in csv.DictReader(fh)]
+
+
+@pytest.mark.parametrize(
+    ("algo", "steps", "kill_at", "checkpoint_step"),
+    [
+        ("ppo", 4096, 3000, 2048),  # checkpoints between rollouts: this one mid-episode (v0: 500-step episodes)
+        ("td3", 1500, 1000, 500),  # checkpoints before the first step after an episode
+    ],
+)
+def test_sb3_resumed_after_a_kill_writes_the_same_curve(
+    tmp_path: Path, algo: str, steps: int, kill_at: int, checkpoint_step: int
+) -> None:
+    """An interrupted and resumed PPO or TD3 run equals the unbroken one: same episodes, same evals, same end."""
     from tensegrity_bench.baselines.sb3_algos import SB3Config, train_sb3
 
-    cfg = SB3Config(algo="ppo", version=0, steps=4096, eval_every=10**6, checkpoint_minutes=0.0, threads=1)
-    straight, killed = _straight_and_killed(train_sb3, cfg, tmp_path, 3000)  # mid-rollout
-    assert torch.load(killed / "checkpoint" / "state.pt", weights_only=False)["step"] == 2048
+    cfg = SB3Config(
+        algo=algo, version=0, steps=steps, eval_every=750, checkpoint_minutes=0.0, threads=1, buffer_size=2000
+    )
+    straight, killed = _straight_and_killed(train_sb3, cfg, tmp_path, kill_at)
+    assert torch.load(killed / "checkpoint" / "state.pt", weights_only=False)["step"] == checkpoint_step
     train_sb3(cfg, killed, resume=True)
     final = [torch.load(run / "checkpoint" / "state.pt", weights_only=False)["step"] for run in (straight, killed)]
-    assert final == [4096, 4096]
+    assert final[0] == final[1] >= steps
+    assert _learning_curve(straight) == _learning_curve(killed)
+    assert len(_learning_curve(straight)) >= steps // 500
+
+
+def test_a_mid_episode_env_state_continues_bit_for_bit() -> None:
+    """TensegrityEnv.get_state / set_state (what resume rests on), with model-editing and noisy perturbations."""
+    import pickle
+
+    from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
+
+    perturbations = [("stiffness", 100.0), ("slope", 10.0), ("actuation_bias", 0.06), ("obs_noise", 0.05)]
+    a, b = (TensegrityEnv(task="turn-ccw", perturbations=perturbations) for _ in range(2))
+    actions = np.random.default_rng(0).uniform(-1, 1, (40, 6)).astype(np.float32)
+    a.reset(seed=1)
+    for action in actions[:20]:
+        a.step(action)
+    b.reset(seed=2)  # another episode, other model edits: all replaced
+    b.set_state(pickle.loads(pickle.dumps(a.get_state())))
+    for action in actions[20:]:
+        obs_a, reward_a, *_ = a.step(action)
+        obs_b, reward_b, *_ = b.step(action)
+        assert reward_a == reward_b and np.array_equal(obs_a, obs_b)
+    assert np.array_equal(a.robot.data.qpos, b.robot.data.qpos)
 
 
 def test_resume_refuses_corrupt_configs_and_checkpoints(monkeypatch, capsys, tmp_path: Path) -> None:
@@ -413,3 +453,17 @@ def test_resume_with_other_threads_keeps_the_config(monkeypatch, capsys, tmp_pat
     assert run_cli(["train", "--resume", str(run), "--threads", "1"], monkeypatch) == 0
     assert used == [1] and "resuming with 1 torch threads (the run started with 2)" in capsys.readouterr().out
     assert (run / "config.json").read_text() == config
+
+
+def test_a_ppo_checkpoint_from_before_exact_resume_is_refused_in_one_line(monkeypatch, capsys, tmp_path: Path) -> None:
+    from tensegrity_bench.baselines.sb3_algos import SB3Config
+
+    run = tmp_path / "old-ppo"
+    rundir.write_config(run, SB3Config(algo="ppo", version=0, steps=4096))
+    (run / "checkpoint").mkdir()
+    torch.save({"step": 2048, "episode": 4, "wall_time_s": 9.0}, run / "checkpoint" / "state.pt")
+    before = (run / "config.json").read_text()
+    assert run_cli(["train", "--resume", str(run)], monkeypatch) == 2
+    err = capsys.readouterr().err
+    assert "predates exact PPO/TD3 resume" in err and err.count("\n") == 1
+    assert (run / "config.json").read_text() == before

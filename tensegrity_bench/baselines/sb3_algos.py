@@ -4,10 +4,18 @@ Shared with the SAC runs: learning rate 3e-4, discount 0.99, batch 128, MLP 2 x 
 actor and critic, the same curve.csv / checkpoint / policy.pt layout (see rundir). TD3 also shares
 the replay size, warm-up, Polyak rate and one update per step. PPO collects whole rollouts of
 ``n_steps``, so its budget rounds up to a multiple of 2048 env steps (100k -> 100,352).
+
+Resume is exact: a checkpoint is taken only where SB3's loop is between a collected rollout and the
+next (PPO: between rollouts; TD3: before the first step after an episode ended) and holds, beside
+SB3's model (and TD3's replay buffer), the training env's state mid-episode
+(:meth:`TensegrityEnv.get_state`, the time limit's and the episode monitor's counters), SB3's last
+observation, the torch, numpy, Python and action-space random states and the curve's running
+episode; a resumed run writes the same curve as an unbroken one.
 """
 
 from __future__ import annotations
 
+import random
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -92,19 +100,22 @@ def train_sb3(
     """
     from stable_baselines3 import PPO, TD3
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.monitor import Monitor
 
     torch.set_num_threads(config.threads)
     where = {"bars": config.bars, "morphology": config.morphology}
-    env = make(config.task, config.version, **where, **config.task_kwargs)
+    env = Monitor(make(config.task, config.version, **where, **config.task_kwargs))
     eval_env = make(config.task, config.version, **where, **config.task_kwargs)
     cls: Any = PPO if config.algo == "ppo" else TD3
     ckpt = run / "checkpoint"
+    running: dict[str, Any] = {"ep_return": 0.0, "ep_len": 0, "recent": []}
     if resume:
-        model = cls.load(ckpt / "model.zip", env=env, tensorboard_log=_tb_dir(tensorboard))
+        model = cls.load(ckpt / "model.zip", env=env, tensorboard_log=_tb_dir(tensorboard), force_reset=False)
         if config.algo == "td3":
             model.load_replay_buffer(ckpt / "replay.pkl")
         state = torch.load(ckpt / "state.pt", weights_only=False)
         done_steps, wall_offset, episode = state["step"], state["wall_time_s"], state["episode"]
+        running = _restore_loop(model, env, state["loop"])
     else:
         model = _make_model(config, env, tensorboard)
         done_steps, wall_offset, episode = 0, 0.0, 0
@@ -115,9 +126,10 @@ def train_sb3(
     class Recorder(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
-            self.ep_return, self.ep_len, self.episode = 0.0, 0, episode
-            self.recent: list[float] = []
+            self.ep_return, self.ep_len, self.episode = running["ep_return"], running["ep_len"], episode
+            self.recent: list[float] = list(running["recent"])
             self.mark, self.mark_step, self.last_ckpt = start, done_steps, start
+            self.episode_ended = False
 
         def _on_step(self) -> bool:
             step = int(self.model.num_timesteps)
@@ -139,8 +151,7 @@ def train_sb3(
                 if on_progress is not None:
                     on_progress(step, sps, float(np.mean(self.recent)))
                 self.ep_return, self.ep_len = 0.0, 0
-                if config.algo != "ppo":  # TD3: between episodes
-                    self._checkpoint_if_due(step, now)
+                self.episode_ended = True
             if rundir.snapshot_due(config, step):
                 path = rundir.snapshot_path(run, step)
                 export_sb3(self.model, path, config.task, config.bars, f"{run.name}@{step}", config.version, digest)
@@ -153,17 +164,17 @@ def train_sb3(
             return True
 
         def _on_rollout_start(self) -> None:
-            # PPO checkpoints only between rollouts (after the update, before collecting the next): a
-            # resumed run then collects whole rollouts from a rollout boundary and ends on the same
-            # step as an unbroken one, instead of losing a half-collected rollout and overrunning.
+            # Checkpoints only between a rollout's update and the next rollout (TD3 collects one
+            # step per rollout: there, only after an episode ended, to keep them few). A resumed run
+            # then continues SB3's loop where it was: same curve, same last step.
             step = int(self.model.num_timesteps)
-            if config.algo == "ppo" and step > done_steps:
-                self._checkpoint_if_due(step, time.perf_counter())
-
-        def _checkpoint_if_due(self, step: int, now: float) -> None:
-            if now - self.last_ckpt > 60 * config.checkpoint_minutes:
-                _checkpoint(run, self.model, config, step, self.episode, wall_offset + now - start)
-                self.last_ckpt = now
+            if step > done_steps and (config.algo == "ppo" or self.episode_ended):
+                self.episode_ended = False
+                now = time.perf_counter()
+                if now - self.last_ckpt > 60 * config.checkpoint_minutes:
+                    loop = _loop_state(self.model, env, self)
+                    _checkpoint(run, self.model, config, step, self.episode, wall_offset + now - start, loop)
+                    self.last_ckpt = now
 
     recorder = Recorder()
     model.learn(
@@ -172,9 +183,8 @@ def train_sb3(
         reset_num_timesteps=not resume,
         tb_log_name=run.name,
     )
-    _checkpoint(
-        run, model, config, int(model.num_timesteps), recorder.episode, wall_offset + time.perf_counter() - start
-    )
+    wall = wall_offset + time.perf_counter() - start
+    _checkpoint(run, model, config, int(model.num_timesteps), recorder.episode, wall, _loop_state(model, env, recorder))
     env.close()
     eval_env.close()
     policy = export_sb3(model, run / "policy.pt", config.task, config.bars, run.name, config.version, digest)
@@ -195,10 +205,57 @@ def _eval(model: Any, env: gym.Env, seed: int) -> float:
     return total
 
 
-def _checkpoint(run: Path, model: Any, config: SB3Config, step: int, episode: int, wall_time_s: float) -> None:
+def check_resumable(run: Path) -> None:
+    """Refuse (one line) a checkpoint written before exact resume: it lacks SB3's loop state."""
+    state = torch.load(run / "checkpoint" / "state.pt", weights_only=False)
+    if "loop" not in state:
+        raise rundir.RunDirError(
+            f"--resume {run}: the checkpoint predates exact PPO/TD3 resume (no loop state); train it again with --out"
+        )
+
+
+def _time_limit(env: gym.Env) -> gym.wrappers.TimeLimit:
+    while not isinstance(env, gym.wrappers.TimeLimit):
+        env = env.env  # type: ignore[attr-defined]
+    return env
+
+
+def _loop_state(model: Any, env: Any, recorder: Any) -> dict[str, Any]:
+    """What SB3's loop holds outside its model file (see module docstring)."""
+    return {
+        "env": env.unwrapped.get_state(),  # type: ignore[attr-defined]
+        "elapsed_steps": _time_limit(env)._elapsed_steps,
+        "monitor_rewards": list(env.rewards),
+        "last_obs": model._last_obs,
+        "last_episode_starts": model._last_episode_starts,
+        "torch_rng": torch.get_rng_state(),
+        "numpy_rng": np.random.get_state(),
+        "python_rng": random.getstate(),
+        "action_space_rng": model.action_space.np_random.bit_generator.state,
+        "running": {"ep_return": recorder.ep_return, "ep_len": recorder.ep_len, "recent": list(recorder.recent)},
+    }
+
+
+def _restore_loop(model: Any, env: Any, loop: dict[str, Any]) -> dict[str, Any]:
+    """Put SB3's loop back where :func:`_loop_state` found it; returns the curve's running episode."""
+    env.reset()  # the wrappers' "reset first" flags; the state below replaces the episode it drew
+    env.unwrapped.set_state(loop["env"])  # type: ignore[attr-defined]
+    _time_limit(env)._elapsed_steps = loop["elapsed_steps"]
+    env.rewards = list(loop["monitor_rewards"])
+    model._last_obs, model._last_episode_starts = loop["last_obs"], loop["last_episode_starts"]
+    torch.set_rng_state(loop["torch_rng"])
+    np.random.set_state(loop["numpy_rng"])
+    random.setstate(loop["python_rng"])
+    model.action_space.np_random.bit_generator.state = loop["action_space_rng"]
+    return dict(loop["running"])
+
+
+def _checkpoint(
+    run: Path, model: Any, config: SB3Config, step: int, episode: int, wall_time_s: float, loop: dict[str, Any]
+) -> None:
     staging = rundir.new_staging(run)
     model.save(staging / "model.zip")
     if config.algo == "td3":
         model.save_replay_buffer(staging / "replay.pkl")
-    torch.save({"step": step, "episode": episode, "wall_time_s": wall_time_s}, staging / "state.pt")
+    torch.save({"step": step, "episode": episode, "wall_time_s": wall_time_s, "loop": loop}, staging / "state.pt")
     rundir.commit_checkpoint(run, staging)

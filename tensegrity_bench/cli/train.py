@@ -79,7 +79,7 @@ def train(
     from tensegrity_bench.baselines import rundir
     from tensegrity_bench.baselines.sac import SACConfig
     from tensegrity_bench.baselines.sac import train as train_sac
-    from tensegrity_bench.baselines.sb3_algos import SB3Config, train_sb3
+    from tensegrity_bench.baselines.sb3_algos import SB3Config, check_resumable, train_sb3
     from tensegrity_bench.envs import TASKS
 
     if threads is not None and threads < 1:
@@ -101,6 +101,8 @@ def train(
         try:
             config: SACConfig | SB3Config = rundir.config_from_json(resume, raw, cls)
             done = rundir.checkpoint_step(resume)
+            if cls is SB3Config:
+                check_resumable(resume)
         except rundir.RunDirError as err:
             raise UserError(str(err)) from None
         changes: dict[str, int] = {}  # a new budget or snapshot interval is part of the run: config.json records it

@@ -22,6 +22,7 @@ from __future__ import annotations
 import copy
 import functools
 import math
+from typing import Any
 
 import numpy as np
 
@@ -29,6 +30,8 @@ from tensegrity_bench._mujoco import mujoco
 from tensegrity_bench.envs.geometry import ActionMap, CapFrame, heading
 from tensegrity_bench.generator.pose import yaw_matrix
 from tensegrity_bench.morphology import LoadedMorphology
+
+STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # everything the next physics step depends on
 
 # MuJoCo warnings that mean the simulation became unstable (it resets itself when they fire).
 INSTABILITY_WARNINGS = (
@@ -227,6 +230,40 @@ class Robot(CapFrame):
     def active_lengths(self) -> np.ndarray:
         """(A,) actual active cable lengths, m, site to site (what the servos measure)."""
         return self.data.actuator_length.copy()
+
+    # --- state -------------------------------------------------------------------------------
+    def get_state(self) -> dict[str, Any]:
+        """The physics (MuJoCo's integration state) and every model field edited since the robot was built."""
+        state = np.empty(mujoco.mj_stateSize(self.model, STATE))
+        mujoco.mj_getState(self.model, self.data, state, STATE)
+        edited = {
+            k: live.copy()
+            for k, (live, pristine) in enumerate(self._model_fields)
+            if not np.array_equal(live, pristine)
+        }
+        opt = {n: getattr(self.model.opt, n) for n in dir(self._pristine_opt) if not n.startswith("_")}
+        opt = {
+            n: v.copy() if isinstance(v, np.ndarray) else v
+            for n, v in opt.items()
+            if isinstance(v, (np.ndarray, int, float))
+        }
+        return {"physics": state, "model": edited, "opt": opt}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Put the robot back in a :meth:`get_state` (of a robot of the same model), derived quantities included.
+
+        Stepping on from here is bit-identical to stepping on from where the state was taken.
+        """
+        self.restore_model()
+        for k, value in state["model"].items():
+            self._model_fields[k][0][...] = value
+        for name, value in state["opt"].items():
+            if isinstance(value, np.ndarray):
+                getattr(self.model.opt, name)[...] = value
+            else:
+                setattr(self.model.opt, name, value)
+        mujoco.mj_setState(self.model, self.data, state["physics"], STATE)
+        mujoco.mj_step1(self.model, self.data)  # every control step ends with it (see module docstring)
 
     # --- reset -------------------------------------------------------------------------------
     def restore_model(self) -> None:

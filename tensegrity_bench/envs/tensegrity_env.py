@@ -36,6 +36,7 @@ v1 episodes also on the task's own stop, named in ``info["termination"]`` (``suc
 
 from __future__ import annotations
 
+import copy
 import os
 from collections.abc import Sequence
 from typing import Any
@@ -117,6 +118,38 @@ class TensegrityEnv(TaskEnv):
         self.render_mode = render_mode
         self._size = (width, height)
         self._renderer: Any = None
+
+    # --- state -------------------------------------------------------------------------------
+    def get_state(self) -> dict[str, Any]:
+        """Everything the next step depends on: the robot (physics and model edits), the episode clock,
+        heading and CoM, the task's and the perturbations' attributes, and the episode RNG.
+
+        :meth:`set_state` on an env made with the same arguments, in any process, continues the
+        episode bit for bit (a training checkpoint taken mid-episode resumes exactly).
+        """
+        return copy.deepcopy(
+            {
+                "robot": self.robot.get_state(),
+                "t": self._t,
+                "yaw": self._yaw,
+                "com": self._com,
+                "task": vars(self.task),
+                "perturbations": [vars(p) for p in self.perturbations],
+                "np_random": self.np_random.bit_generator.state,
+            }
+        )
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Continue from a :meth:`get_state`."""
+        if len(state["perturbations"]) != len(self.perturbations):
+            raise ValueError("the state was taken on an env with other perturbations")
+        state = copy.deepcopy(state)
+        self.robot.set_state(state["robot"])
+        self._t, self._yaw, self._com = state["t"], state["yaw"], state["com"]
+        vars(self.task).update(state["task"])
+        for pert, saved in zip(self.perturbations, state["perturbations"], strict=True):
+            vars(pert).update(saved)
+        self.np_random.bit_generator.state = state["np_random"]
 
     def render(self) -> np.ndarray | None:
         """An RGB frame from the ``track`` camera (needs an offscreen GL: MUJOCO_GL=egl or osmesa)."""
