@@ -41,7 +41,7 @@ from tensegrity_bench import __version__
 from tensegrity_bench.algos import canonical
 from tensegrity_bench.atomic import atomic_path
 from tensegrity_bench.envs.tasks import task_tag
-from tensegrity_bench.evaluation.results import ResultsError, read_results
+from tensegrity_bench.evaluation.results import CellResult, Results, ResultsError, Summary, read_results
 from tensegrity_bench.evaluation.suites import Suite, get_suite, suite_of
 from tensegrity_bench.evaluation.trajectory import TRAJECTORIES
 from tensegrity_bench.provenance import sha256_of
@@ -101,33 +101,29 @@ def board_path(root: Path, suite: str) -> Path:
     return root / f"{suite.replace('-', '_')}.csv"
 
 
-def load_results(path: Path) -> dict[str, Any]:
-    """Parse a results JSON (:func:`read_results`) that can go on a board, or raise LeaderboardError."""
+def load_results(path: Path) -> Results:
+    """Read a results file (:func:`read_results`) for a board, or raise LeaderboardError."""
     try:
-        results = read_results(path)
+        return read_results(path)
     except ResultsError as err:
         raise LeaderboardError(str(err)) from None
-    if not {"suite", "suite_version", "cells", "policy"} <= set(results):
-        raise LeaderboardError(f"{path} is not a tbench results file (needs suite, suite_version, policy, cells)")
-    return results
 
 
-def _verify_policy_files(results: dict[str, Any], source: str) -> None:
+def _verify_policy_files(results: Results, source: str) -> None:
     """Each policy file the results name, where it is at hand, must still have the recorded SHA-256."""
-    records = [results["policy"], *(results.get("primitives") or {}).values()]
-    for record in records:
-        path = Path(str(record.get("path", "")))
-        actual = sha256_of(path) if record.get("path") and path.is_file() else None
-        if actual is not None and actual != record.get("sha256"):
-            stated = str(record.get("sha256"))[:12]
+    for record in [results.policy, *results.primitives.values()]:
+        path = Path(record.path)
+        actual = sha256_of(path) if record.path and path.is_file() else None
+        if actual is not None and actual != record.sha256:
+            stated = record.sha256[:12]
             raise LeaderboardError(
                 f"{source}: {path} has sha256 {actual[:12]}..., the results say {stated}..."
                 " (the file changed after it was scored, or the results were edited)"
             )
 
 
-def _submission_sha(results: dict[str, Any]) -> str:
-    shas = sorted({p["sha256"] for p in results.get("primitives", {}).values()} | {results["policy"]["sha256"]})
+def _submission_sha(results: Results) -> str:
+    shas = sorted({p.sha256 for p in results.primitives.values()} | {results.policy.sha256})
     return shas[0] if len(shas) == 1 else "+".join(shas)
 
 
@@ -135,7 +131,7 @@ def _close(a: float, b: float, tol: float) -> bool:
     return abs(a - b) <= tol * (1.0 + abs(a))
 
 
-def verified_metrics(cell: dict[str, Any], index: int, seed: int, source: str) -> dict[str, dict[str, float]]:
+def verified_metrics(cell: CellResult, index: int, seed: int, source: str) -> dict[str, Summary]:
     """The cell's summary recomputed from its per-episode values, refused where the file's disagrees.
 
     Every mean must equal the recomputed one (to 1e-9) and every interval the recomputed bootstrap
@@ -144,50 +140,53 @@ def verified_metrics(cell: dict[str, Any], index: int, seed: int, source: str) -
     """
     from tensegrity_bench.evaluation.metrics import SOURCE, aggregate
 
-    episodes = cell.get("per_episode")
+    episodes = cell.per_episode
     if not episodes:
-        raise LeaderboardError(f"{source}: cell {cell.get('key')!r} has no per-episode values to check it by")
-    names = [m for m in cell.get("metrics", {}) if SOURCE.get(m, m) in episodes[0]]
+        raise LeaderboardError(f"{source}: cell {cell.key!r} has no per-episode values to check it by")
+    names = [m for m in cell.metrics if SOURCE.get(m, m) in episodes[0]]
     values: dict[str, Sequence[float]] = {
         SOURCE.get(m, m): [float(e[SOURCE.get(m, m)]) for e in episodes] for m in names
     }
     again = aggregate(values, seed + index)
     for metric in names:
-        stated, got = cell["metrics"][metric], again[metric]
-        if not all(isinstance(stated.get(k), (int, float)) and math.isfinite(stated[k]) for k in got):
-            raise LeaderboardError(f"{source}: cell {cell['key']!r} metric {metric!r} is not finite")
-        ok = _close(stated["mean"], got["mean"], 1e-9) and all(
-            _close(stated[k], got[k], 1e-6) for k in ("ci_low", "ci_high")
+        stated, got = cell.metrics[metric], again[metric]
+        if not stated.finite():
+            raise LeaderboardError(f"{source}: cell {cell.key!r} metric {metric!r} is not finite")
+        assert stated.mean is not None and stated.ci_low is not None and stated.ci_high is not None
+        ok = (
+            _close(stated.mean, got["mean"], 1e-9)
+            and _close(stated.ci_low, got["ci_low"], 1e-6)
+            and _close(stated.ci_high, got["ci_high"], 1e-6)
         )
         if not ok:
             raise LeaderboardError(
-                f"{source}: cell {cell['key']!r} {metric} summary {stated['mean']!r} disagrees with its "
+                f"{source}: cell {cell.key!r} {metric} summary {stated.mean!r} disagrees with its "
                 f"episodes ({got['mean']!r}); results are recomputed from the per-episode values"
             )
-    flagged = {f["seed"] for f in cell.get("flagged", [])}
-    score, _ = score_of(cell.get("task", ""))
+    flagged = {f["seed"] for f in cell.flagged}
+    score, _ = score_of(cell.task)
     if flagged and score in values:
         failed = [min(v, 0.0) if e["seed"] in flagged else v for v, e in zip(values[score], episodes, strict=True)]
         again[score] = aggregate({score: failed}, seed + index)[score]
-    return again
+    return {k: Summary(**v) for k, v in again.items()}
 
 
 def rows_for(
-    results: dict[str, Any], suite: Suite, name: str, train_steps: int | None, seed: int | None, source: str
+    results: Results, suite: Suite, name: str, train_steps: int | None, seed: int | None, source: str
 ) -> list[dict[str, str]]:
     """Validate ``results`` against ``suite`` and turn it into leaderboard rows."""
     if suite_of(results) != suite.name:
         raise LeaderboardError(f"{source} is for suite {suite_of(results)!r}, not {suite.name!r}")
-    if results["suite_version"] != suite.version:
+    if results.suite_version != suite.version:
         raise LeaderboardError(
-            f"{source} is suite version {results['suite_version']}, the board is version {suite.version}"
+            f"{source} is suite version {results.suite_version}, the board is version {suite.version}"
         )
-    by_key = {c.get("key"): c for c in results["cells"]}
+    by_key = {c.key: c for c in results.cells}
     expected = {c.key: c for c in suite.cells}
     if suite.name.removesuffix("-v0") == "hardware":  # one trial per file: any cell of the suite, and nothing else
-        if not results.get("hardware") or not by_key or not set(by_key) <= set(expected):
+        if not results.hardware or not by_key or not set(by_key) <= set(expected):
             raise LeaderboardError(f"{source} is not a `tbench hw eval` result of a hardware cell")
-        if results.get("twin"):
+        if results.twin:
             raise LeaderboardError(f"{source} is a digital-twin run (`hw eval --twin`); the board takes robot trials")
         expected = {k: v for k, v in expected.items() if k in by_key}
     missing = sorted(set(expected) - set(by_key))
@@ -195,24 +194,22 @@ def rows_for(
         raise LeaderboardError(f"{source} lacks {len(missing)} cell(s) of the suite, e.g. {missing[0]!r}")
     _verify_policy_files(results, source)
     sha = _submission_sha(results)
-    algo = canonical(str(results["policy"].get("metadata", {}).get("algo", "unknown")))
+    algo = canonical(results.policy.algo or "unknown")
     made = provenance_columns(results)
     date = dt.date.today().isoformat()
     rows = []
-    index_of = {c.get("key"): k for k, c in enumerate(results["cells"])}
+    index_of = {c.key: k for k, c in enumerate(results.cells)}
     for key, cell in expected.items():
         got = by_key[key]
-        if got.get("episodes") != cell.episodes:
-            raise LeaderboardError(
-                f"{source}: cell {key!r} has {got.get('episodes')} episodes, the suite {cell.episodes}"
-            )
-        summary = got.get("metrics", {})
-        if not results.get("hardware"):  # a hardware trial is one episode: nothing to recompute
-            summary = verified_metrics(got, index_of[key], int(results.get("seed", 0)), source)
+        if got.episodes != cell.episodes:
+            raise LeaderboardError(f"{source}: cell {key!r} has {got.episodes} episodes, the suite {cell.episodes}")
+        summary = got.metrics
+        if not results.hardware:  # a hardware trial is one episode: nothing to recompute
+            summary = verified_metrics(got, index_of[key], results.seed, source)
         for metric, m in sorted(summary.items()):
-            values = [m.get(k) for k in ("mean", "ci_low", "ci_high")]
-            if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+            if not m.finite():
                 raise LeaderboardError(f"{source}: cell {key!r} metric {metric!r} is not finite")
+            values = m.floats()
             rows.append(
                 {
                     "submission": name,
@@ -259,9 +256,9 @@ def load(suite: str, root: str | os.PathLike[str] = "leaderboards") -> Any:
     return frame
 
 
-def provenance_columns(results: dict[str, Any]) -> dict[str, str]:
+def provenance_columns(results: Results) -> dict[str, str]:
     """The board's provenance columns of a results file ("unknown" where the file records none)."""
-    made = results.get("provenance") or {}
+    made = results.provenance
     machine = made.get("machine") or {}
     packages = made.get("packages") or {}
     return {

@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from tensegrity_bench.envs.tasks import task_tag
+from tensegrity_bench.evaluation.results import CellResult, Results, Summary
 from tensegrity_bench.evaluation.suites import PRIMITIVES
 
 SMOOTH = 10  # episodes in the moving average of a learning curve
@@ -27,9 +28,9 @@ def palette(labels: Iterable[str]) -> dict[str, str]:
     return {label: REFERENCE_COLORS.get(label) or next(spare) for label in dict.fromkeys(labels)}
 
 
-def _family_key(cell: dict[str, Any], tasks: tuple[str, ...]) -> tuple[str, str, str] | None:
+def _family_key(cell: CellResult, tasks: tuple[str, ...]) -> tuple[str, str, str] | None:
     """(family, level, task) of a robustness cell of one of ``tasks``."""
-    return (cell["perturbation"], json.dumps(cell["level"]), cell["task"]) if cell["task"] in tasks else None
+    return (cell.perturbation, json.dumps(cell.level), cell.task) if cell.task in tasks else None
 
 
 def _save(fig: Any, out: Path) -> Path:
@@ -136,24 +137,13 @@ def learning_curves(runs: Sequence[Path], out: Path) -> Path:
     return _save(fig, out)
 
 
-def _cells(results: dict[str, Any]) -> list[dict[str, Any]]:
-    return results["cells"]
-
-
-def _label(results: dict[str, Any]) -> str:
+def _label(results: Results) -> str:
     """A policy's legend label: its algo (the tracking policy's, for multi-primitive results)."""
-    meta = results["policy"]["metadata"]
-    return str(meta.get("algo") or meta.get("name"))
-
-
-def _policy_sha(results: dict[str, Any], task: str) -> str:
-    """The sha256 of the policy that ran ``task`` in these results (one per primitive, or the only one)."""
-    primitive = (results.get("primitives") or {}).get(task) or results["policy"]
-    return str(primitive["sha256"])
+    return results.policy.algo or str(results.policy.metadata.get("name"))
 
 
 def seed_summary(
-    results: Sequence[dict[str, Any]], metric: str, key: Callable[[dict[str, Any]], Any]
+    results: Sequence[Results], metric: str, key: Callable[[CellResult], Any]
 ) -> dict[str, dict[Any, tuple[float, float, float, int]]]:
     """Per policy label and cell key: (mean, low, high, policies) of ``metric`` over distinct policies.
 
@@ -162,22 +152,22 @@ def seed_summary(
     policy keeps the cell's own 95 % bootstrap interval over episodes. ``key(cell)`` names a cell
     (None skips it); the same policy in two results files counts once.
     """
-    samples: dict[str, dict[Any, dict[str, dict[str, float]]]] = {}
+    samples: dict[str, dict[Any, dict[str, Summary]]] = {}
     for res in results:
-        for cell in _cells(res):
+        for cell in res.cells:
             k = key(cell)
-            if k is not None and metric in cell["metrics"]:
+            if k is not None and metric in cell.metrics:
                 by_policy = samples.setdefault(_label(res), {}).setdefault(k, {})
-                by_policy[_policy_sha(res, cell["task"])] = cell["metrics"][metric]
+                by_policy[res.played(cell.task).sha256] = cell.metrics[metric]
     summary: dict[str, dict[Any, tuple[float, float, float, int]]] = {}
     for label, cells in samples.items():
         summary[label] = {}
         for k, by_policy in cells.items():
             values = list(by_policy.values())
             if len(values) == 1:
-                summary[label][k] = (values[0]["mean"], values[0]["ci_low"], values[0]["ci_high"], 1)
+                summary[label][k] = (*values[0].floats(), 1)  # NaN for a null: matplotlib leaves it out
             else:
-                means = [v["mean"] for v in values]
+                means = [v.floats()[0] for v in values]
                 summary[label][k] = (float(np.mean(means)), min(means), max(means), len(means))
     return summary
 
@@ -204,7 +194,7 @@ def _errorbar(ax: Any, x: Any, points: Sequence[tuple[float, float, float, int]]
     ax.errorbar(x, means, yerr=[low, high], capsize=3, **kwargs)
 
 
-def tracking_and_turning(results: Sequence[dict[str, Any]], out: Path) -> Path:
+def tracking_and_turning(results: Sequence[Results], out: Path) -> Path:
     """Paper Fig. 5: tracking dispersion per waypoint offset and yaw rates of both turns, per algo.
 
     Several results of one algo are its seeds: their mean with the min-max over seeds (see
@@ -212,10 +202,8 @@ def tracking_and_turning(results: Sequence[dict[str, Any]], out: Path) -> Path:
     """
     fig = Figure(figsize=(9, 3.5))
     a, b = fig.subplots(1, 2)
-    dispersion = seed_summary(
-        results, "rms_final_distance", lambda c: c["offset_deg"] if c["task"] == "tracking" else None
-    )
-    turning = seed_summary(results, "yaw_rate_deg_s", lambda c: c["task"] if task_tag(c["task"], "turn_sign") else None)
+    dispersion = seed_summary(results, "rms_final_distance", lambda c: c.offset_deg if c.task == "tracking" else None)
+    turning = seed_summary(results, "yaw_rate_deg_s", lambda c: c.task if task_tag(c.task, "turn_sign") else None)
     labels = list(dict.fromkeys([*dispersion, *turning]))
     turns = [t for t in PRIMITIVES if task_tag(t, "turn_sign") and any(t in v for v in turning.values())]
     width = 0.8 / max(len(labels), 1)
@@ -242,29 +230,29 @@ def tracking_and_turning(results: Sequence[dict[str, Any]], out: Path) -> Path:
     return _save(fig, out)
 
 
-def cross_morphology(results: dict[str, Any], out: Path) -> Path:
+def cross_morphology(results: Results, out: Path) -> Path:
     """Paper Fig. 7: final positions in the target's frame (target at the origin) for 3, 4, 5 bars."""
-    cells = [c for c in _cells(results) if c["task"] == "tracking"]
+    cells = [c for c in results.cells if c.task == "tracking"]
     fig = Figure(figsize=(3.2 * len(cells), 3.2))
     axes = fig.subplots(1, len(cells), squeeze=False)
     for ax, cell in zip(axes[0], cells, strict=True):
-        along = [e["final_along"] for e in cell["per_episode"]]
-        lateral = [e["final_lateral"] for e in cell["per_episode"]]
+        along = [e["final_along"] for e in cell.per_episode]
+        lateral = [e["final_lateral"] for e in cell.per_episode]
         ax.scatter(lateral, along, s=10, alpha=0.6)
         ax.scatter([0], [0], marker="*", s=120, color="orange", label="target")
-        rms = cell["metrics"]["rms_final_distance"]["mean"]
-        ax.set(title=f"{cell['bars']} bars: RMS {rms:.2f} m", xlabel="lateral [m]", ylabel="along [m]")
+        rms = cell.metrics["rms_final_distance"].floats()[0]
+        ax.set(title=f"{cell.bars} bars: RMS {rms:.2f} m", xlabel="lateral [m]", ylabel="along [m]")
         ax.set_aspect("equal", adjustable="datalim")
     axes[0, 0].legend(fontsize=8)
     return _save(fig, out)
 
 
-def robustness(results: Sequence[dict[str, Any]], out: Path) -> Path:
+def robustness(results: Sequence[Results], out: Path) -> Path:
     """Paper Fig. 8: tracking approach and turning yaw rate per perturbation level, one colour per algo.
 
     Seeds of one algo are drawn as their mean with the min-max over seeds (see :func:`seed_summary`).
     """
-    families = sorted({c["perturbation"] for res in results for c in _cells(res)})
+    families = sorted({c.perturbation for res in results for c in res.cells})
     fig = Figure(figsize=(3.2 * len(families), 6))
     axes = fig.subplots(2, len(families), squeeze=False)
     rows = ((("tracking",), "approach"), (("turn-ccw", "turn-cw"), "yaw_rate_deg_s"))
@@ -296,19 +284,19 @@ def robustness(results: Sequence[dict[str, Any]], out: Path) -> Path:
     return _save(fig, out)
 
 
-def trajectories(results: dict[str, Any], out: Path) -> Path:
+def trajectories(results: Results, out: Path) -> Path:
     """Paper Fig. 6: CoM paths of the composed infinity, spiral and flower runs over their waypoints."""
-    cells = _cells(results)
+    cells = results.cells
     fig = Figure(figsize=(3.4 * len(cells), 3.4))
     axes = fig.subplots(1, len(cells), squeeze=False)
     for ax, cell in zip(axes[0], cells, strict=True):
-        for k, ep in enumerate(cell["per_episode"]):
+        for k, ep in enumerate(cell.per_episode):
             path = np.asarray(ep["path"])
             ax.plot(path[:, 0], path[:, 1], color="#d62020", alpha=0.7, label="CoM" if k == 0 else None)
-        waypoints = np.vstack([[0.0, 0.0], cell["per_episode"][0]["waypoints"]])  # from the start
+        waypoints = np.vstack([[0.0, 0.0], cell.per_episode[0]["waypoints"]])  # from the start
         ax.plot(waypoints[:, 0], waypoints[:, 1], "o--", color="orange", label="waypoints")
-        reached = cell["metrics"]["waypoints_reached"]["mean"]
-        ax.set(title=f"{cell['task']}: {100 * reached:.0f} % reached", xlabel="x [m]", ylabel="y [m]")
+        reached = cell.metrics["waypoints_reached"].floats()[0]
+        ax.set(title=f"{cell.task}: {100 * reached:.0f} % reached", xlabel="x [m]", ylabel="y [m]")
         ax.set_aspect("equal", adjustable="datalim")
     axes[0, 0].legend(fontsize=8)
     return _save(fig, out)

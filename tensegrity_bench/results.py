@@ -20,42 +20,38 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from tensegrity_bench.evaluation.results import ResultsError, read_results
+from tensegrity_bench.evaluation.results import Results, ResultsError, read_results
 
 __all__ = ["ResultsError", "to_frame"]
 
 
-def _rows(path: Path, results: dict[str, Any]) -> Iterable[dict[str, Any]]:
-    main = results.get("policy") or {}
-    meta = main.get("metadata") or {}
-    primitives = results.get("primitives") or {}
-    cpu = ((results.get("provenance") or {}).get("machine") or {}).get("cpu", "")
-    for cell in results["cells"]:
-        played = primitives.get(cell.get("task")) or main
-        level = cell.get("level")
-        for metric, m in sorted((cell.get("metrics") or {}).items()):
+def _rows(path: Path, results: Results) -> Iterable[dict[str, Any]]:
+    meta = results.policy.metadata
+    for cell in results.cells:
+        level = cell.level
+        for metric, m in sorted(cell.metrics.items()):
             yield {
                 "file": str(path),
-                "suite": results.get("suite"),
-                "suite_version": results.get("suite_version"),
-                "quick": bool(results.get("quick")),
-                "seed": results.get("seed"),
+                "suite": results.suite,
+                "suite_version": results.suite_version,
+                "quick": results.quick,
+                "seed": results.seed,
                 "algo": meta.get("algo"),
                 "policy": meta.get("name"),
-                "policy_sha256": played.get("sha256"),
-                "task": cell.get("task"),
-                "bars": cell.get("bars"),
-                "perturbation": cell.get("perturbation"),
+                "policy_sha256": results.played(cell.task).sha256,
+                "task": cell.task,
+                "bars": cell.bars,
+                "perturbation": cell.perturbation,
                 "level": "" if level is None else json.dumps(level),
-                "offset_deg": cell.get("offset_deg"),
-                "version": cell.get("version"),
-                "episodes": cell.get("episodes"),
-                "flagged": len(cell.get("flagged") or []),
+                "offset_deg": cell.offset_deg,
+                "version": cell.version,
+                "episodes": cell.episodes,
+                "flagged": len(cell.flagged),
                 "metric": metric,
-                "mean": m.get("mean"),
-                "ci_low": m.get("ci_low"),
-                "ci_high": m.get("ci_high"),
-                "cpu": cpu,
+                "mean": m.mean,
+                "ci_low": m.ci_low,
+                "ci_high": m.ci_high,
+                "cpu": results.cpu,
             }
 
 

@@ -106,8 +106,8 @@ def test_in_process_and_worker_runs_agree(tmp_path: Path) -> None:
     suite = quick(get_suite("nominal"))
     one = evaluate(suite, {t: policy for t in suite.tasks()}, seed=1, workers=0)
     two = evaluate(suite, {t: policy for t in suite.tasks()}, seed=1, workers=1)
-    for a, b in zip(one["cells"], two["cells"], strict=True):
-        assert a["per_episode"] == b["per_episode"]
+    for a, b in zip(one.cells, two.cells, strict=True):
+        assert a.per_episode == b.per_episode
 
 
 def test_results_do_not_depend_on_the_callers_torch_threads() -> None:
@@ -123,7 +123,7 @@ def test_results_do_not_depend_on_the_callers_torch_threads() -> None:
             torch.set_num_threads(threads)
             result = evaluate(suite, {"tracking": policy}, seed=3, workers=0)
             assert torch.get_num_threads() == threads
-            per_thread_count.append([c["per_episode"] for c in result["cells"]])
+            per_thread_count.append([c.per_episode for c in result.cells])
     finally:
         torch.set_num_threads(before)
     assert per_thread_count[0] == per_thread_count[1]
@@ -318,7 +318,7 @@ def test_runner_hooks_see_every_step_and_replace_the_planner(tmp_path: Path) -> 
 
     hooks = Hooks(on_step=on_step, planner=lambda com, yaw, waypoint, turning: "turn-ccw")
     results = evaluate(suite, dict.fromkeys(("tracking", "turn-ccw", "turn-cw"), policy), hooks=hooks)
-    assert len(seen) == sum(e["steps"] for c in results["cells"] for e in c["per_episode"])
+    assert len(seen) == sum(e["steps"] for c in results.cells for e in c.per_episode)
     assert {p for _, p in seen} == {"turn-ccw"}  # the planner chose every step's primitive
     with pytest.raises(ValueError, match="hooks run in this process"):
         evaluate(suite, dict.fromkeys(("tracking", "turn-ccw", "turn-cw"), policy), workers=1, hooks=hooks)

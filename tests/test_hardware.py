@@ -131,11 +131,11 @@ def _policy(tmp: Path, obs_mode: str = "flat") -> Path:
 def test_full_hw_eval_loop_against_the_twin(tmp_path: Path, obs_mode: str) -> None:
     log = tmp_path / "log.jsonl"
     results = hw_eval(_policy(tmp_path, obs_mode), EXAMPLE, "tracking", 2.0, twin=True, log_path=log)
-    assert results["hardware"] and results["suite"] == "hardware"
-    timing, cell = results["timing"], results["cells"][0]
-    assert timing["steps"] == 100 and not cell["flagged"]
+    assert results.hardware and results.suite == "hardware" and results.timing is not None
+    timing, cell = results.timing, results.cells[0]
+    assert timing["steps"] == 100 and not cell.flagged
     assert timing["jitter_ms_p50"] < 5.0 and timing["missed_deadlines"] <= 5
-    m = {k: v["mean"] for k, v in cell["metrics"].items()}
+    m = {k: v.mean for k, v in cell.metrics.items()}
     assert 2.0 < m["final_distance"] < 4.0 and m["speed_m_s"] < 1.0  # on the ground, near its start 3 m from the target
     lines = [json.loads(x) for x in log.read_text().splitlines()]
     assert len(lines) == 100 and lines[0]["can_tx"][0]["data"] == "fffffffffffffffc"
@@ -149,8 +149,8 @@ def test_stale_mocap_stops_the_trial_in_the_safe_state(tmp_path: Path, monkeypat
     monkeypatch.setattr(twin_module, "MOCAP_HZ", 1.0)  # frames 1 s apart: older than stale_s = 0.1 s
     log = tmp_path / "log.jsonl"
     results = hw_eval(_policy(tmp_path), EXAMPLE, "tracking", 3.0, twin=True, log_path=log)
-    flags = results["cells"][0]["flagged"][0]["flags"]
-    assert "MoCap stale" in flags[0] and results["timing"]["steps"] < 150
+    flags = results.cells[0].flagged[0]["flags"]
+    assert "MoCap stale" in flags[0] and results.timing is not None and results.timing["steps"] < 150
     last = json.loads(log.read_text().splitlines()[-1])
     assert last["sent_length"] is None and last["fault"].startswith("MoCap stale")
     assert last["can_tx"], "the safe state (hold) was commanded"
@@ -161,8 +161,8 @@ def test_a_signal_ends_the_trial_with_motors_safe(tmp_path: Path) -> None:
     threading.Timer(0.6, stop.set).start()
     log = tmp_path / "log.jsonl"
     results = hw_eval(_policy(tmp_path), EXAMPLE, "tracking", 5.0, twin=True, log_path=log, stop=stop)
-    assert results["cells"][0]["flagged"][0]["flags"] == ["stopped by signal"]
-    assert results["timing"]["steps"] < 100
+    assert results.cells[0].flagged[0]["flags"] == ["stopped by signal"]
+    assert results.timing is not None and results.timing["steps"] < 100
 
 
 def _bad(tmp: Path, old: str, new: str) -> Path:
@@ -249,12 +249,15 @@ def test_hw_cli_eval_zero_report_and_hardware_board(tmp_path: Path, monkeypatch,
         (None, "does not exist"),
         ('{"cells": [', "not a complete results JSON"),
         ("[1, 2]", "not a tbench results file"),
-        ('{"hardware": true, "cells": []}', "not a `tbench hw eval` result"),
-        ('{"suite": "nominal", "cells": [{"task": "tracking"}]}', "not a `tbench hw eval` result"),
+        ('{"hardware": true, "cells": []}', "is not a valid results file: suite: Field required"),
+        ('{"suite": "nominal", "cells": [{"task": "tracking"}]}', "is not a valid results file"),
+        ("a simulated suite's results", "not a `tbench hw eval` result"),
     ],
 )
 def test_hw_report_refuses_bad_results_in_one_line(tmp_path: Path, monkeypatch, capsys, content, needle) -> None:
     results = tmp_path / "hw.json"
+    if content == "a simulated suite's results":
+        content = next((ROOT / "results").glob("nominal-*.json")).read_text()
     if content is not None:
         results.write_text(content)
     figure = tmp_path / "svr.png"
@@ -278,8 +281,9 @@ def test_a_can_error_trips_the_watchdog_and_ends_in_the_safe_state(tmp_path: Pat
     monkeypatch.setattr(VirtualBus, "send", flaky)
     log = tmp_path / "log.jsonl"
     results = hw_eval(_policy(tmp_path), EXAMPLE, "tracking", 3.0, twin=True, log_path=log)
-    flags = results["cells"][0]["flagged"][0]["flags"]
-    assert flags[0].startswith("CAN error: Transmit buffer full") and results["timing"]["steps"] < 150
+    flags = results.cells[0].flagged[0]["flags"]
+    assert flags[0].startswith("CAN error: Transmit buffer full")
+    assert results.timing is not None and results.timing["steps"] < 150
     last = json.loads(log.read_text().splitlines()[-1])
     assert last["sent_length"] is None and last["fault"].startswith("CAN error")
 
@@ -296,7 +300,7 @@ def test_sigterm_ends_the_trial_with_motors_safe(tmp_path: Path) -> None:
         threading.Timer(0.6, os.kill, (os.getpid(), signal.SIGTERM)).start()
         log = tmp_path / "log.jsonl"
         results = hw_eval(_policy(tmp_path), EXAMPLE, "tracking", 5.0, twin=True, log_path=log)
-        assert results["cells"][0]["flagged"][0]["flags"] == ["stopped by signal"]
+        assert results.cells[0].flagged[0]["flags"] == ["stopped by signal"]
         assert signal.getsignal(signal.SIGTERM) is mine  # the previous handler is back
     finally:
         signal.signal(signal.SIGTERM, previous)
@@ -356,7 +360,7 @@ def test_a_trial_on_a_virtual_bus_is_marked_a_twin(tmp_path: Path) -> None:
         results = hw_eval(_policy(tmp_path), path, "tracking", 0.5, twin=False, log_path=tmp_path / "log.jsonl")
     finally:
         twin.stop()
-    assert results["twin"] is True and not results["cells"][0]["flagged"]  # it answered, but it is no robot
+    assert results.twin is True and not results.cells[0].flagged  # it answered, but it is no robot
 
 
 def test_a_bus_that_cannot_open_is_one_error_line(tmp_path: Path, monkeypatch, capsys) -> None:

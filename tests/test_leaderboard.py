@@ -20,8 +20,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def fake_results(suite_name: str, sha: str, algo: str = "g-sac-2", score: float = 0.5) -> dict:
-    """A results file shaped exactly as `tbench eval` writes it (episodes made up, summaries computed)."""
+    """A results file as `tbench eval` writes it, built with the results record (episodes made up, summaries
+    computed); returned as its JSON so a test can break it."""
     from tensegrity_bench.evaluation.metrics import aggregate
+    from tensegrity_bench.evaluation.results import CellResult, PolicyRecord, Results, Summary
 
     suite = get_suite(suite_name)
     cells = []
@@ -32,28 +34,21 @@ def fake_results(suite_name: str, sha: str, algo: str = "g-sac-2", score: float 
         metrics = aggregate(values, 0 + index)  # seed 0, as the file says
         per_episode = [{"seed": k, "steps": 500, **{n: values[n][k] for n in names}} for k in range(cell.episodes)]
         cells.append(
-            {
-                "key": cell.key,
-                "task": cell.trajectory or cell.task,
-                "bars": cell.bars,
-                "perturbation": cell.perturbation,
-                "level": cell.level,
-                "episodes": cell.episodes,
-                "metrics": metrics,
-                "flagged": [],
-                "per_episode": per_episode,
-            }
+            CellResult(
+                key=cell.key,
+                task=cell.trajectory or cell.task,
+                bars=cell.bars,
+                perturbation=cell.perturbation,
+                level=list(cell.level) if isinstance(cell.level, tuple) else cell.level,
+                episodes=cell.episodes,
+                steps=cell.steps,
+                metrics={k: Summary(**v) for k, v in metrics.items()},
+                per_episode=per_episode,
+            )
         )
     meta = {"format": 1, "obs_mode": "graph", "task": "tracking", "bars": 3, "algo": algo, "name": sha}
-    return {
-        "format": 1,
-        "suite": suite.name,
-        "suite_version": suite.version,
-        "quick": False,
-        "seed": 0,
-        "policy": {"path": f"{sha}.pt", "sha256": sha, "metadata": meta},
-        "cells": cells,
-    }
+    policy = PolicyRecord(f"{sha}.pt", sha, meta)
+    return Results(suite.name, suite.version, policy, cells, seed=0).to_json()
 
 
 def write(tmp: Path, name: str, results: dict) -> Path:

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tensegrity_bench.evaluation.results import CellResult, PolicyRecord, Results, Summary
 from tensegrity_bench.plots import REFERENCE_COLORS, palette, seed_band, seed_summary
 
 from .test_cli import run_cli
@@ -123,12 +124,12 @@ def test_seed_band_on_known_curves() -> None:
         seed_band([(np.array([0.0, 1.0]),) * 3, (np.array([2.0, 3.0]),) * 3])
 
 
-def _result(algo: str, sha: str, means: dict[str, float]) -> dict:
+def _result(algo: str, sha: str, means: dict[str, float]) -> Results:
     cells = [
-        {"task": task, "metrics": {"m": {"mean": mean, "ci_low": mean - 1.0, "ci_high": mean + 2.0}}}
+        CellResult(task, task, 3, "none", 1, 1, {"m": Summary(mean, mean - 1.0, mean + 2.0)})
         for task, mean in means.items()
     ]
-    return {"policy": {"sha256": sha, "metadata": {"algo": algo}}, "cells": cells}
+    return Results("nominal", 2, PolicyRecord(f"{sha}.pt", sha, {"algo": algo}), cells)
 
 
 def test_seed_summary_on_a_known_case() -> None:
@@ -138,13 +139,13 @@ def test_seed_summary_on_a_known_case() -> None:
         _result("a", "s0", {"tracking": 1.0}),  # the same policy in a second file counts once
         _result("b", "t0", {"tracking": 7.0}),
     ]
-    results[1]["primitives"] = {"tracking": {"sha256": "s1"}, "turn-ccw": {"sha256": "s1-ccw"}}
-    summary = seed_summary(results, "m", lambda c: c["task"])
+    results[1].primitives = {"tracking": PolicyRecord("", "s1"), "turn-ccw": PolicyRecord("", "s1-ccw")}
+    summary = seed_summary(results, "m", lambda c: c.task)
     assert summary["a"]["tracking"] == (2.0, 1.0, 3.0, 2)  # mean of the seed means, their min and max
     assert summary["a"]["turn-ccw"] == (5.0, 4.0, 7.0, 1)  # one policy: its own interval over episodes
     assert summary["b"] == {"tracking": (7.0, 6.0, 9.0, 1)}
     assert seed_summary(results, "m", lambda c: None) == {}
-    assert seed_summary(results, "other", lambda c: c["task"]) == {}
+    assert seed_summary(results, "other", lambda c: c.task) == {}
 
 
 def test_palette_keeps_a_reference_algo_colour_in_every_figure() -> None:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 import sys
 from pathlib import Path
 
@@ -22,6 +21,7 @@ import numpy as np
 
 from tensegrity_bench.evaluation import runner, trajectory
 from tensegrity_bench.evaluation.evaluate import evaluate
+from tensegrity_bench.evaluation.results import read_results
 from tensegrity_bench.evaluation.suites import TASKS as PRIMITIVES
 from tensegrity_bench.evaluation.suites import get_suite, suite_of
 from tensegrity_bench.policy import Policy
@@ -38,11 +38,9 @@ def _ccw_only_plan(com_xy: np.ndarray, yaw: float, waypoint: np.ndarray, turning
 
 def phases(results_path: Path, ccw_only: bool = False) -> dict[str, float | bool]:
     """Shares of all steps per primitive (``P``) and at rest (``P at rest``), waypoints and a match flag."""
-    recorded = json.loads(results_path.read_text())
+    recorded = read_results(results_path)
     if suite_of(recorded) != "trajectory-v0":
-        raise ValueError(
-            f"{results_path}: expected a trajectory-suite results file, got suite {recorded.get('suite')!r}"
-        )
+        raise ValueError(f"{results_path}: expected a trajectory-suite results file, got suite {recorded.suite!r}")
     ran, rest = collections.Counter(), collections.Counter()
 
     def count(episode: runner.Episode, primitive: str) -> None:  # primitive: whose policy chose the action
@@ -51,13 +49,13 @@ def phases(results_path: Path, ccw_only: bool = False) -> dict[str, float | bool
         if len(path) > REST_WINDOW and np.linalg.norm(path[-1] - path[-REST_WINDOW]) < REST_BELOW:
             rest[primitive] += 1
 
-    policies = {task: Policy(entry["path"]) for task, entry in recorded["primitives"].items()}
+    policies = {task: Policy(entry.path) for task, entry in recorded.primitives.items()}
     hooks = runner.Hooks(on_step=count, planner=_ccw_only_plan if ccw_only else None)
-    again = evaluate(get_suite("trajectory-v0"), policies, seed=recorded["seed"], workers=0, hooks=hooks)
+    again = evaluate(get_suite("trajectory-v0"), policies, seed=recorded.seed, workers=0, hooks=hooks)
     reached = [
         (a["waypoints_reached"], b["waypoints_reached"])
-        for cell_a, cell_b in zip(again["cells"], recorded["cells"], strict=True)
-        for a, b in zip(cell_a["per_episode"], cell_b["per_episode"], strict=True)
+        for cell_a, cell_b in zip(again.cells, recorded.cells, strict=True)
+        for a, b in zip(cell_a.per_episode, cell_b.per_episode, strict=True)
     ]
     total = sum(ran.values())
     out: dict[str, float | bool] = {

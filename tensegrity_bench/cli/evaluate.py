@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
@@ -11,6 +11,9 @@ from rich.table import Table
 
 from tensegrity_bench.cli.errors import UserError, check_new_file, check_writable_dir
 from tensegrity_bench.cli.progress import progress_bar
+
+if TYPE_CHECKING:
+    from tensegrity_bench.evaluation.results import Results
 
 HEADLINE = {  # the metrics shown in the summary table, per task
     "tracking": ("rms_final_distance", "approach", "success", "return"),
@@ -162,20 +165,21 @@ def eval_cmd(
         typer.echo(note, err=True)
 
 
-def _print_table(console: Console, results: dict) -> None:
-    table = Table(title=f"{results['suite']} v{results['suite_version']}{' (quick)' if results['quick'] else ''}")
+def _print_table(console: Console, results: Results) -> None:
+    table = Table(title=f"{results.suite} v{results.suite_version}{' (quick)' if results.quick else ''}")
     table.add_column("cell")
     table.add_column("n", justify="right")
     table.add_column("mean [95 % CI]")
     table.add_column("flagged", justify="right")
-    for cell in results["cells"]:
-        names = HEADLINE.get(cell["task"], TRAJECTORY_HEADLINE)
+    for cell in results.cells:
+        names = HEADLINE.get(cell.task, TRAJECTORY_HEADLINE)
         lines = []
         for metric in names:
-            m = cell["metrics"].get(metric)
+            m = cell.metrics.get(metric)
             if m:
-                lines.append(f"{metric} {m['mean']:.3g} [{m['ci_low']:.3g}, {m['ci_high']:.3g}]")
-        table.add_row(cell["key"], str(cell["episodes"]), "\n".join(lines), str(len(cell["flagged"])))
+                mean, low, high = m.floats()
+                lines.append(f"{metric} {mean:.3g} [{low:.3g}, {high:.3g}]")
+        table.add_row(cell.key, str(cell.episodes), "\n".join(lines), str(len(cell.flagged)))
     console.print(table)
 
 

@@ -71,15 +71,15 @@ def hw_eval_cmd(
         raise UserError(str(err)) from None
     out.parent.mkdir(parents=True, exist_ok=True)
     write_results(results, out)
-    t = results["timing"]
-    cell = results["cells"][0]
-    shown = ", ".join(f"{k} {v['mean']:.3g}" for k, v in cell["metrics"].items())
+    t = results.timing or {}
+    cell = results.cells[0]
+    shown = ", ".join(f"{k} {v.floats()[0]:.3g}" for k, v in cell.metrics.items())
     typer.echo(
         f"{t['steps']} steps, jitter p50 {t['jitter_ms_p50']:.2f} ms p95 {t['jitter_ms_p95']:.2f} ms, "
         f"{t['missed_deadlines']} missed deadlines; {shown}"
     )
-    if cell["flagged"]:
-        typer.echo(f"ended early: {cell['flagged'][0]['flags'][0]}")
+    if cell.flagged:
+        typer.echo(f"ended early: {cell.flagged[0]['flags'][0]}")
     typer.echo(f"wrote {out}")
 
 
@@ -138,7 +138,7 @@ def hw_report_cmd(
         data = read_results(results)
     except ResultsError as err:
         raise UserError(str(err)) from None
-    if not data.get("hardware") or not data["cells"] or "yaw_start" not in data["cells"][0]:
+    if not data.hardware or not data.cells or data.cells[0].yaw_start is None or data.cells[0].path is None:
         raise UserError(f"{results} is not a `tbench hw eval` result")
     if episodes < 1:
         raise UserError(f"--episodes must be >= 1, got {episodes}")

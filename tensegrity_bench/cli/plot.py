@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from tensegrity_bench.cli.errors import UserError, check_new_file, check_writable_dir
+
+if TYPE_CHECKING:
+    from tensegrity_bench.evaluation.results import Results
 
 app = typer.Typer(help="Figures from runs and results (written to results/figures/).", no_args_is_help=True)
 FIGURES = Path("results") / "figures"
@@ -21,15 +24,15 @@ def _writable(out: Path, overwrite: bool) -> None:
     check_new_file(out, overwrite, "figures")
 
 
-def _same_kind(paths: list[Path], data: list[dict]) -> None:
+def _same_kind(paths: list[Path], data: list[Results]) -> None:
     """Smoke tests (--quick) and full suites measure different things: one figure takes one kind."""
-    kinds = {bool(d.get("quick")) for d in data}
+    kinds = {d.quick for d in data}
     if len(kinds) > 1:
-        quick = next(p for p, d in zip(paths, data, strict=True) if d.get("quick"))
+        quick = next(p for p, d in zip(paths, data, strict=True) if d.quick)
         raise UserError(f"{quick} is a --quick smoke test and the other inputs are full suites: plot them apart")
 
 
-def _results(path: Path, suite: str | None = None) -> dict:
+def _results(path: Path, suite: str | None = None) -> Results:
     from tensegrity_bench.evaluation.results import ResultsError, read_results
     from tensegrity_bench.evaluation.suites import suite_of
 
@@ -38,7 +41,7 @@ def _results(path: Path, suite: str | None = None) -> dict:
     except ResultsError as err:
         raise UserError(str(err)) from None
     if suite is not None and suite_of(data).removesuffix("-v0") != suite:
-        raise UserError(f"{path} is a {data.get('suite')!r} result; this figure needs the {suite!r} suite")
+        raise UserError(f"{path} is a {data.suite!r} result; this figure needs the {suite!r} suite")
     return data
 
 
@@ -102,7 +105,7 @@ def robust(
     data = [_results(p, "robustness") for p in results]
     _same_kind(results, data)
     for path, res in zip(results, data, strict=True):
-        if any("approach" not in c["metrics"] for c in res["cells"] if c["task"] == "tracking"):
+        if any("approach" not in c.metrics for c in res.cells if c.task == "tracking"):
             raise UserError(
                 f"{path} has no tracking metric 'approach' (an older tbench wrote it): re-run `tbench eval` for it"
             )

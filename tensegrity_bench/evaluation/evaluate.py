@@ -1,4 +1,4 @@
-"""Score policies on a suite: run every cell and aggregate its metrics into one results dict."""
+"""Score policies on a suite: run every cell and aggregate its metrics into one results record."""
 
 from __future__ import annotations
 
@@ -6,13 +6,11 @@ import contextlib
 import datetime as dt
 import os
 from collections.abc import Callable, Iterator
-from dataclasses import asdict
-from typing import Any
 
 from tensegrity_bench import __version__
 from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
 from tensegrity_bench.evaluation.metrics import aggregate
-from tensegrity_bench.evaluation.results import RESULTS_FORMAT
+from tensegrity_bench.evaluation.results import CellResult, PolicyRecord, Results, Summary
 from tensegrity_bench.evaluation.runner import NO_HOOKS, CellJob, Hooks, Runner, episode_seed
 from tensegrity_bench.evaluation.suites import Suite
 from tensegrity_bench.policy import Policy, PolicyError
@@ -36,10 +34,6 @@ def _one_torch_thread() -> Iterator[None]:
         torch.set_num_threads(before)
 
 
-def _policy_record(policy: Policy) -> dict[str, Any]:
-    return {"path": str(policy.path), "sha256": policy.sha256, "metadata": asdict(policy.meta)}
-
-
 def evaluate(
     suite: Suite,
     policies: dict[str, Policy],
@@ -47,10 +41,10 @@ def evaluate(
     workers: int | None = None,
     quick: bool = False,
     on_step: Callable[[int], None] | None = None,
-    on_cell: Callable[[dict[str, Any]], None] | None = None,
+    on_cell: Callable[[CellResult], None] | None = None,
     hooks: Hooks = NO_HOOKS,
-) -> dict[str, Any]:
-    """Run ``suite`` with one policy per primitive task it needs; returns the results dict.
+) -> Results:
+    """Run ``suite`` with one policy per primitive task it needs; returns the results record.
 
     ``hooks`` (:class:`tensegrity_bench.evaluation.runner.Hooks`): a per-step callback and a
     trajectory planner, run in this process (``workers`` must be 0 with hooks).
@@ -90,20 +84,20 @@ def evaluate(
             for ep in episodes:
                 for name, value in ep["metrics"].items():
                     values.setdefault(name, []).append(float(value))
-            record = {
-                "key": cell.key,
-                "task": cell.trajectory or cell.task,
-                "bars": cell.bars,
-                "perturbation": cell.perturbation,
-                "level": list(cell.level) if isinstance(cell.level, tuple) else cell.level,
-                "offset_deg": cell.offset_deg,
-                "version": cell.version,
-                "morphology": morphologies[index],
-                "episodes": cell.episodes,
-                "steps": cell.steps,
-                "metrics": aggregate(dict(values), seed + index),
-                "flagged": [{"seed": ep["seed"], "flags": ep["flags"]} for ep in episodes if ep["flags"]],
-                "per_episode": [
+            record = CellResult(
+                key=cell.key,
+                task=cell.trajectory or cell.task,
+                bars=cell.bars,
+                perturbation=cell.perturbation,
+                level=list(cell.level) if isinstance(cell.level, tuple) else cell.level,
+                offset_deg=cell.offset_deg,
+                version=cell.version,
+                morphology=morphologies[index],
+                episodes=cell.episodes,
+                steps=cell.steps,
+                metrics={k: Summary(**v) for k, v in aggregate(dict(values), seed + index).items()},
+                flagged=[{"seed": ep["seed"], "flags": ep["flags"]} for ep in episodes if ep["flags"]],
+                per_episode=[
                     {
                         "seed": ep["seed"],
                         "steps": ep["steps"],
@@ -112,21 +106,20 @@ def evaluate(
                     }
                     for ep in episodes
                 ],
-            }
+            )
             cells.append(record)
             if on_cell is not None:
                 on_cell(record)
     main = policies.get("tracking") or next(iter(policies.values()))
-    return {
-        "format": RESULTS_FORMAT,
-        "suite": suite.name,
-        "suite_version": suite.version,
-        "quick": quick,
-        "seed": seed,
-        "tbench_version": __version__,
-        "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-        "provenance": provenance(),
-        "policy": _policy_record(main),
-        "primitives": {task: _policy_record(p) for task, p in sorted(policies.items()) if task in suite.tasks()},
-        "cells": cells,
-    }
+    return Results(
+        suite=suite.name,
+        suite_version=suite.version,
+        quick=quick,
+        seed=seed,
+        tbench_version=__version__,
+        created=dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        provenance=provenance(),
+        policy=PolicyRecord.of(main),
+        primitives={task: PolicyRecord.of(p) for task, p in sorted(policies.items()) if task in suite.tasks()},
+        cells=cells,
+    )

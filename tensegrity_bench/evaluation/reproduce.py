@@ -19,7 +19,7 @@ import numpy as np
 from scipy import stats
 
 from tensegrity_bench.evaluation.evaluate import evaluate
-from tensegrity_bench.evaluation.results import ResultsError, read_results
+from tensegrity_bench.evaluation.results import Results, ResultsError, read_results
 from tensegrity_bench.evaluation.suites import get_suite, quick, suite_of
 from tensegrity_bench.policy import Policy, PolicyError
 from tensegrity_bench.provenance import provenance
@@ -54,7 +54,7 @@ class Reproduction:
     checks: tuple[MetricCheck, ...]
     same_machine: bool  # the same CPU model, ISA flags and library versions as the committed run
     committed_provenance: dict[str, Any] | None
-    new_results: dict[str, Any]
+    new_results: Results
 
     @property
     def identical(self) -> bool:
@@ -87,47 +87,45 @@ def reproduce(path: Path, workers: int | None = None) -> Reproduction:
         suite = get_suite(suite_of(results))
     except (ValueError, KeyError) as err:
         raise ResultsError(f"{path}: {err}") from None
-    if results.get("hardware"):
+    if results.hardware:
         raise ResultsError(f"{path} is a hardware trial; re-run it on the robot with `tbench hw eval`")
-    if results.get("quick"):
+    if results.quick:
         suite = quick(suite)
     by_key = {c.key: c for c in suite.cells}
     cells = []
-    for recorded in results["cells"]:  # in the file's order: episode seeds follow the cell's index
-        if recorded.get("key") not in by_key or not recorded.get("per_episode"):
-            raise ResultsError(f"{path}: cell {recorded.get('key')!r} is not one of suite {suite.name!r} with episodes")
-        cell = replace(by_key[recorded["key"]], episodes=recorded["episodes"], steps=recorded["steps"])
-        source = (recorded.get("morphology") or {}).get("source", "")
+    for recorded in results.cells:  # in the file's order: episode seeds follow the cell's index
+        if recorded.key not in by_key or not recorded.per_episode:
+            raise ResultsError(f"{path}: cell {recorded.key!r} is not one of suite {suite.name!r} with episodes")
+        cell = replace(by_key[recorded.key], episodes=recorded.episodes, steps=recorded.steps)
+        source = (recorded.morphology or {}).get("source", "")
         if source and not source.startswith(("morphologies/", "generated")):  # a user's file (--morphology)
             cell = replace(cell, morphology=source)
         cells.append(cell)
     policies: dict[str, Policy] = {}
-    for task, entry in results.get("primitives", {}).items():
-        policy = Policy(entry["path"])
-        if policy.sha256 != entry["sha256"]:
-            raise PolicyError(f"{entry['path']} is not the policy {path} was made with (SHA-256 differs)")
+    for task, entry in results.primitives.items():
+        policy = Policy(entry.path)
+        if policy.sha256 != entry.sha256:
+            raise PolicyError(f"{entry.path} is not the policy {path} was made with (SHA-256 differs)")
         policies[task] = policy
     chosen = replace(suite, cells=tuple(cells))
-    new = evaluate(chosen, policies, seed=results["seed"], workers=workers, quick=bool(results.get("quick")))
+    new = evaluate(chosen, policies, seed=results.seed, workers=workers, quick=results.quick)
     checks = []
-    for old_cell, new_cell in zip(results["cells"], new["cells"], strict=True):
-        old_eps, new_eps = old_cell["per_episode"], new_cell["per_episode"]
-        for metric, summary in old_cell["metrics"].items():
+    for old_cell, new_cell in zip(results.cells, new.cells, strict=True):
+        old_eps, new_eps = old_cell.per_episode, new_cell.per_episode
+        for metric, summary in old_cell.metrics.items():
             if metric not in old_eps[0] or metric in NOT_METRICS:
                 continue
             a = np.array([e[metric] for e in old_eps], dtype=float)
             b = np.array([e[metric] for e in new_eps], dtype=float)
             checks.append(
                 MetricCheck(
-                    old_cell["key"],
+                    old_cell.key,
                     metric,
-                    summary["mean"],
-                    summary["ci_low"],
-                    summary["ci_high"],
-                    new_cell["metrics"][metric]["mean"],
+                    *summary.floats(),
+                    new_cell.metrics[metric].floats()[0],
                     _welch(a, b),
                     bool(np.array_equal(a, b)),
                 )
             )
-    old_prov = results.get("provenance")
+    old_prov = results.provenance or None
     return Reproduction(str(path), tuple(checks), _same_machine(old_prov, provenance()), old_prov, new)

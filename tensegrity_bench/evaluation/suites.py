@@ -16,11 +16,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tensegrity_bench.envs.versions import EPISODE_STEPS
 from tensegrity_bench.perturbations import PERTURBATIONS
 from tensegrity_bench.registry import Registry
+
+if TYPE_CHECKING:
+    from tensegrity_bench.evaluation.results import Results
 
 PRIMITIVES = ("tracking", "turn-ccw", "turn-cw")  # the paper's primitives: every fixed suite is built of them
 TASKS = PRIMITIVES  # its old name
@@ -166,10 +169,10 @@ for _name in _BUILDERS:
     _register_both(_name)
 
 
-def suite_of(results: dict[str, Any]) -> str:
+def suite_of(results: Results) -> str:
     """The suite a results file belongs to: files made before v1 name ``nominal`` at suite version 1,
     which is ``nominal-v0`` now (the v0 tasks); every other file names its suite."""
-    name, version = results["suite"], results["suite_version"]
+    name, version = results.suite, results.suite_version
     if version == 1 and not name.endswith("-v0") and f"{name}-v0" in SUITES:
         return f"{name}-v0"
     return name

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
+from tensegrity_bench.evaluation.results import Results
 from tensegrity_bench.policy import Policy
 
 
@@ -32,15 +33,15 @@ def _figures(path: np.ndarray, seconds: float, yaw0: float, yaw1: float) -> dict
     }
 
 
-def simulate(policy: Policy, task: str, seconds: float, episodes: int, seed: int = 0) -> list[dict[str, Any]]:
-    """Simulated episodes of ``policy`` on ``task`` (3 bars) lasting ``seconds``."""
+def simulate(policy: Policy, env: TensegrityEnv, steps: int, episodes: int, seed: int = 0) -> list[dict[str, Any]]:
+    """Simulated episodes of ``policy`` in ``env`` lasting ``steps`` control steps."""
     out = []
-    env = TensegrityEnv(task=task, bars=policy.meta.bars, obs_mode=policy.meta.obs_mode)
     policy.bind(env)
+    seconds = steps * env.robot.control_dt
     for k in range(episodes):
         obs, info = env.reset(seed=seed + k)
         yaw0, path = info["yaw"], [info["com_xy"]]
-        for _ in range(round(seconds * 50)):
+        for _ in range(steps):
             batch = {n: v[None] for n, v in obs.items()} if isinstance(obs, dict) else obs[None]
             obs, _, terminated, _, info = env.step(policy.act(batch)[0])
             path.append(info["com_xy"])
@@ -51,29 +52,31 @@ def simulate(policy: Policy, task: str, seconds: float, episodes: int, seed: int
     return out
 
 
-def report(hw_results: dict[str, Any], figure: Path, episodes: int = 5) -> dict[str, Any]:
-    """Compare a hardware results dict with simulation; writes ``figure`` (PNG) and returns the numbers."""
+def report(hw_results: Results, figure: Path, episodes: int = 5) -> dict[str, Any]:
+    """Compare a hardware trial with simulation; writes ``figure`` (PNG) and returns the numbers."""
     from matplotlib.figure import Figure
 
-    cell = hw_results["cells"][0]
-    policy = Policy(hw_results["policy"]["path"])
-    seconds = max(cell["steps"], 1) / 50.0
-    hw_path = np.asarray(cell["path"])
-    hw = _figures(hw_path, seconds, cell["yaw_start"], cell["yaw_end"])
-    sim = simulate(policy, cell["task"], seconds, episodes)
+    cell = hw_results.cells[0]
+    policy = Policy(hw_results.policy.path)
+    env = TensegrityEnv(task=cell.task, bars=policy.meta.bars, obs_mode=policy.meta.obs_mode, version=cell.version)
+    steps = max(cell.steps, 1)
+    seconds = steps * env.robot.control_dt
+    hw_path = np.asarray(cell.path)
+    assert cell.yaw_start is not None and cell.yaw_end is not None
+    hw = _figures(hw_path, seconds, cell.yaw_start, cell.yaw_end)
+    sim = simulate(policy, env, steps, episodes)
+    env.close()
     sim_mean = {k: float(np.mean([s[k] for s in sim])) for k in ("forward_speed_m_s", "yaw_rate_deg_s", "com_drift_m")}
     fig = Figure(figsize=(5, 4), dpi=100)
     ax = fig.subplots()
     for k, s in enumerate(sim):
         ax.plot(s["path"][:, 0], s["path"][:, 1], color="#2050d6", alpha=0.5, label="simulation" if k == 0 else None)
-    rel = _start_frame(hw_path, cell["yaw_start"])
-    ax.plot(
-        rel[:, 0], rel[:, 1], color="#d62020", linewidth=2, label="hardware" if not hw_results.get("twin") else "twin"
-    )
+    rel = _start_frame(hw_path, cell.yaw_start)
+    ax.plot(rel[:, 0], rel[:, 1], color="#d62020", linewidth=2, label="twin" if hw_results.twin else "hardware")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(f"{cell['task']}: CoM paths over {seconds:.0f} s")
+    ax.set_title(f"{cell.task}: CoM paths over {seconds:.0f} s")
     ax.legend()
     figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(figure, metadata={"Software": None})

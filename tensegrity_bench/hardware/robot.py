@@ -59,7 +59,8 @@ class HardwareRobot(CapFrame):
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
         super().__init__(config.bars)
-        model = Robot(load_morphology(config.bars, physics=env_version.physics), env_version.heading_sign)
+        self.morphology = load_morphology(config.bars, physics=env_version.physics)
+        model = Robot(self.morphology, env_version.heading_sign)
         self.graph = model.graph
         self.bars, self.n_caps, self.n_act = model.bars, model.n_caps, model.n_act
         self.control_dt = model.control_dt

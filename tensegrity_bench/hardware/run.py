@@ -23,6 +23,7 @@ from tensegrity_bench import __version__
 from tensegrity_bench.envs.observation import zero_observation
 from tensegrity_bench.envs.tasks import Tracking, Turning
 from tensegrity_bench.evaluation import metrics
+from tensegrity_bench.evaluation.results import CellResult, PolicyRecord, Results, Summary
 from tensegrity_bench.evaluation.suites import get_suite
 from tensegrity_bench.hardware.bus import MotorBus, open_bus
 from tensegrity_bench.hardware.config import RobotConfig, load_config
@@ -60,6 +61,11 @@ def stop_on_signals(stop: threading.Event) -> Iterator[None]:
             signal.signal(s, handler)
 
 
+def _batch(obs: Any) -> Any:
+    """One observation as a batch of one (flat array or graph dict)."""
+    return {k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else obs[None]
+
+
 def hw_eval(
     policy_path: Path,
     config_path: Path,
@@ -69,8 +75,8 @@ def hw_eval(
     dry_run: bool = False,
     log_path: Path | None = None,
     stop: threading.Event | None = None,
-) -> dict[str, Any]:
-    """Run one trial and return its results dict (see module docstring)."""
+) -> Results:
+    """Run one trial and return its results record (see module docstring)."""
     policy = Policy(policy_path)
     probe = load_config(config_path)
     actuators = list(load_morphology(probe.bars).graph["actuators"])
@@ -107,8 +113,7 @@ def hw_eval(
     motors = MotorBus(config, bus, actuators, dry_run=dry_run)
     env = HardwareEnv(config, motors, mocap, task=task, obs_mode=policy.meta.obs_mode, log=log)
     policy.bind(env)
-    warm = zero_observation(env.observation_space)  # the first call of a TorchScript module is slow: not in the loop
-    policy.act({k: v[None] for k, v in warm.items()} if isinstance(warm, dict) else warm[None])
+    policy.act(_batch(zero_observation(env.observation_space)))  # TorchScript's slow first call: not in the loop
     if twin_obj is not None:
         twin_obj.start()
     path, failure, stopped, steps = [], None, None, 0
@@ -122,8 +127,7 @@ def hw_eval(
                 if stop.is_set():
                     failure = "stopped by signal"
                     break
-                batch = {k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else obs[None]
-                obs, _, terminated, _, info = env.step(policy.act(batch)[0])
+                obs, _, terminated, _, info = env.step(policy.act(_batch(obs))[0])
                 path.append(info["com_xy"])
                 steps += 1
                 if terminated:  # a fault, or the task's own stop (v1: success, standing still)
@@ -168,7 +172,7 @@ def _results(
     env: HardwareEnv,
     failure: str | None,
     twin: bool,
-) -> dict[str, Any]:
+) -> Results:
     # As in simulation, a task's own stop ends the motion, not the scoring window.
     seconds = max(window, 1) * env.robot.control_dt
     if isinstance(env.task, Tracking) and target is not None:
@@ -179,24 +183,33 @@ def _results(
         values = {}
     values["speed_m_s"] = float(np.linalg.norm(path[-1] - path[0]) / seconds)
     late = np.asarray(env.robot.timing) * 1000 if env.robot.timing else np.zeros(1)
-    return {
-        "format": 1, "suite": "hardware", "suite_version": get_suite("hardware").version,
+    summaries = {k: Summary(float(v), float(v), float(v)) for k, v in values.items()}
+    cell = CellResult(
+        key=f"{task}/{config.bars}bar/none",
+        task=task,
+        bars=config.bars,
+        perturbation="none",
+        episodes=1,
+        steps=steps,
+        metrics=summaries,
+        version=env.version,
+        morphology={"source": env.robot.morphology.source, "sha256": env.robot.morphology.digest},
+        flagged=[] if failure is None else [{"seed": 0, "flags": [failure]}],
+        path=np.round(path, 4).tolist(),
+        yaw_start=yaw0,
+        yaw_end=yaw1,
+    )
+    timing = {
+        "steps": steps,
+        "jitter_ms_p50": float(np.percentile(late, 50)),
+        "jitter_ms_p95": float(np.percentile(late, 95)),
+        "jitter_ms_max": float(late.max()),
+        "missed_deadlines": env.robot.missed,
+    }
+    return Results(
+        suite="hardware", suite_version=get_suite("hardware").version,
         # A virtual bus reaches no robot: whatever answered on it (sim-robot) is a twin.
-        "hardware": True, "twin": twin or config.interface == "virtual",
-        "quick": False, "seed": 0, "tbench_version": __version__,
-        "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-        "provenance": provenance(),
-        "policy": {"path": str(policy.path), "sha256": policy.sha256, "metadata": policy.meta.__dict__},
-        "timing": {"steps": steps, "jitter_ms_p50": float(np.percentile(late, 50)),
-                   "jitter_ms_p95": float(np.percentile(late, 95)), "jitter_ms_max": float(late.max()),
-                   "missed_deadlines": env.robot.missed},
-        "cells": [{
-            "key": f"{task}/{config.bars}bar/none", "task": task, "bars": config.bars, "perturbation": "none",
-            "level": None, "episodes": 1, "steps": steps,
-            "metrics": {k: {"mean": float(v), "ci_low": float(v), "ci_high": float(v)} for k, v in values.items()},
-            "flagged": [] if failure is None else [{"seed": 0, "flags": [failure]}],
-            "path": np.round(path, 4).tolist(),
-            "yaw_start": yaw0,
-            "yaw_end": yaw1,
-        }],
-    }  # fmt: skip
+        hardware=True, twin=twin or config.interface == "virtual",
+        tbench_version=__version__, created=dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        provenance=provenance(), policy=PolicyRecord.of(policy), timing=timing, cells=[cell],
+    )  # fmt: skip
