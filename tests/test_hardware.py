@@ -453,3 +453,23 @@ def test_the_hardware_env_rewards_and_info_equal_the_sims_on_one_state_stream(ta
             break
     assert not mocap.frames or terminated
     assert any(abs(r) > 1e-3 for r, _, _ in sim_steps)  # the stream moved: the comparison has teeth
+
+
+def test_hw_report_attributes_a_standstill_to_the_slew_limit(tmp_path: Path, monkeypatch, capsys) -> None:
+    """The example config's 0.5 m/s slew limit holds a reference policy back on the twin; the report says so."""
+    policy = ROOT / "baselines" / "v1" / "runs" / "m-sac-tracking-3bar-s0-300k" / "policy.pt"
+    out = tmp_path / "hw.json"
+    args = ["hw", "eval", str(policy), "--config", str(EXAMPLE), "--twin", "--duration", "2", "--out", str(out)]
+    assert run_cli(args, monkeypatch) == 0
+    capsys.readouterr()
+    figure = tmp_path / "svr.png"
+    report = ["hw", "report", str(out), "--out", str(figure), "--episodes", "1", "--config", str(EXAMPLE)]
+    assert run_cli(report, monkeypatch) == 0
+    printed = capsys.readouterr().out
+    assert "simulation filtered" in printed and "safety filter held back the commands" in printed, printed
+    from tensegrity_bench.hardware.report import read_log
+
+    log = read_log(tmp_path / "hw.log.jsonl", 0.02, 6)
+    assert log["steps"] == 100 and log["limited_share"] > 0.2 and log["fault"] is None
+    assert run_cli(["hw", "report", str(out), "--log", str(tmp_path / "nope.jsonl")], monkeypatch) == 2
+    assert "--log" in capsys.readouterr().err

@@ -128,8 +128,14 @@ def hw_report_cmd(
     results: Annotated[Path, typer.Argument(help="A results JSON from `tbench hw eval`.")],
     out: Annotated[Path, typer.Option(help="Figure (PNG).")] = Path("results/figures/sim_vs_real.png"),
     episodes: Annotated[int, typer.Option(help="Simulated episodes to compare with.")] = 5,
+    log: Annotated[
+        Path | None, typer.Option(help="The trial's step log (default: <results>.log.jsonl beside it, if there).")
+    ] = None,
+    config: Annotated[
+        Path | None, typer.Option(help="The robot.toml of the trial: also simulate through its safety filter.")
+    ] = None,
 ) -> None:
-    """Set a hardware trial beside simulation of the same policy: speed, yaw rate, CoM drift, paths."""
+    """Set a hardware trial beside simulation of the same policy and say what in its log explains a gap."""
     from tensegrity_bench.evaluation.results import ResultsError, read_results
     from tensegrity_bench.hardware.report import report
     from tensegrity_bench.policy import PolicyError
@@ -142,12 +148,21 @@ def hw_report_cmd(
         raise UserError(f"{results} is not a `tbench hw eval` result")
     if episodes < 1:
         raise UserError(f"--episodes must be >= 1, got {episodes}")
+    beside = results.with_name(results.stem + ".log.jsonl")
+    if log is None and beside.is_file():
+        log = beside
+    elif log is not None and not log.is_file():
+        raise UserError(f"--log {log} does not exist")
+    robot = _config(config) if config is not None else None
     check_writable_dir(out.parent, "--out")
     try:
-        numbers = report(data, out, episodes)
-    except PolicyError as err:
+        numbers = report(data, out, episodes, log, robot)
+    except (PolicyError, ValueError) as err:
         raise UserError(str(err)) from None
+    sides = ["hardware", "simulation", *(["simulation_filtered"] if robot is not None else [])]
+    typer.echo(f"{'':18s} " + " ".join(f"{side.replace('_', ' '):>22s}" for side in sides))
     for name in ("forward_speed_m_s", "yaw_rate_deg_s", "com_drift_m"):
-        hw, sim = numbers["hardware"][name], numbers["simulation"][name]
-        typer.echo(f"{name:18s} hardware {hw:10.4f}   simulation {sim:10.4f}")
+        typer.echo(f"{name:18s} " + " ".join(f"{numbers[side][name]:22.4f}" for side in sides))
+    for reason in numbers["reasons"]:
+        typer.echo(f"- {reason}")
     typer.echo(f"wrote {out}")

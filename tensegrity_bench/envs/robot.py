@@ -227,6 +227,16 @@ class Robot(CapFrame):
             mujoco.mj_step(self.model, self.data, self.substeps - 1)
         mujoco.mj_step1(self.model, self.data)
 
+    def physics_step(self) -> None:
+        """One physics step (the motors' torque-speed limit set first), from and to a state after ``mj_step1``.
+
+        For a caller that runs the physics at its own pace (the digital twin, 1 ms at a time).
+        """
+        if self._speed_limit is not None:
+            self._speed_limit.apply(self.model, self.data)
+        mujoco.mj_step2(self.model, self.data)
+        mujoco.mj_step1(self.model, self.data)
+
     def active_lengths(self) -> np.ndarray:
         """(A,) actual active cable lengths, m, site to site (what the servos measure)."""
         return self.data.actuator_length.copy()

@@ -1,21 +1,37 @@
-"""Sim-vs-real: a hardware trial set beside simulated episodes of the same policy (paper Fig. 9).
+"""Sim-vs-real: a hardware trial set beside simulated episodes of the same policy (paper Fig. 9),
+and what in the trial's step log explains a gap.
 
 The simulated side runs the hardware trial's policy and task in ``TensegrityEnv`` for the same
-duration from random resting poses; both sides report forward speed, yaw rate and CoM drift, and
-the figure overlays the CoM paths, each rotated into its start frame (x forward).
+number of control steps from random resting poses; both sides report forward speed, yaw rate and
+CoM drift, and the figure overlays the CoM paths, each rotated into its start frame (x forward).
+
+With the step log (``tbench hw eval`` writes it beside the results) the report measures what the
+simulation does not have: commands the safety filter held back (clamp and slew limit: the share of
+steps and the mean gap between commanded and sent lengths), control ticks without a complete MoCap
+frame, the ticks' lateness and missed deadlines, and the fault that ended the trial. With the
+robot's config it also simulates the policy *through the same safety filter*: if that simulation
+stands still as the robot did, the filter, not the physics, explains the gap.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from tensegrity_bench.envs.robot import Robot
 from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
 from tensegrity_bench.evaluation.results import Results
+from tensegrity_bench.hardware.config import RobotConfig
+from tensegrity_bench.hardware.safety import CommandFilter
+from tensegrity_bench.perturbations import Perturbation
 from tensegrity_bench.policy import Policy
+
+LIMITED_M = 1e-3  # m: a sent length this far from the commanded one was held back by the filter
+FIGURES = ("forward_speed_m_s", "yaw_rate_deg_s", "com_drift_m")
 
 
 def _start_frame(path: np.ndarray, yaw: float) -> np.ndarray:
@@ -31,6 +47,19 @@ def _figures(path: np.ndarray, seconds: float, yaw0: float, yaw1: float) -> dict
         "yaw_rate_deg_s": float(math.degrees(yaw1 - yaw0) / seconds),
         "com_drift_m": float(np.linalg.norm(path[-1] - path[0])),
     }
+
+
+class SafetyFilter(Perturbation):
+    """The hardware's command filter (clamp, slew limit) between the policy and the simulated motors."""
+
+    def __init__(self, config: RobotConfig, dt: float) -> None:
+        self.filter = CommandFilter(config.length_min, config.length_max, config.slew_m_per_s, dt)
+
+    def reset(self, robot: Robot, rng: np.random.Generator) -> None:
+        self.filter.last = None
+
+    def actuate(self, lengths: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        return self.filter(lengths)
 
 
 def simulate(policy: Policy, env: TensegrityEnv, steps: int, episodes: int, seed: int = 0) -> list[dict[str, Any]]:
@@ -52,21 +81,100 @@ def simulate(policy: Policy, env: TensegrityEnv, steps: int, episodes: int, seed
     return out
 
 
-def report(hw_results: Results, figure: Path, episodes: int = 5) -> dict[str, Any]:
-    """Compare a hardware trial with simulation; writes ``figure`` (PNG) and returns the numbers."""
+def read_log(path: Path, dt: float, n_caps: int) -> dict[str, Any]:
+    """What the trial's step log says the simulation does not have (see module docstring)."""
+    lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+    if not lines:
+        raise ValueError(f"step log {path} is empty")
+    sent = [x for x in lines if x.get("sent_length") is not None]
+    gaps = [
+        float(np.max(np.abs(np.asarray(x["cmd_length"], dtype=float) - np.asarray(x["sent_length"], dtype=float))))
+        for x in sent
+        if None not in x["cmd_length"]
+    ]
+    late = np.array([float(x.get("late_ms", 0.0)) for x in lines])
+    return {
+        "steps": len(lines),
+        "limited_share": float(np.mean([g > LIMITED_M for g in gaps])) if gaps else 0.0,
+        "mean_gap_m": float(np.mean(gaps)) if gaps else 0.0,
+        "mocap_missing_share": float(np.mean([len(x.get("mocap") or {}) < n_caps for x in lines])),
+        "late_ms_p50": float(np.percentile(late, 50)),
+        "late_ms_p95": float(np.percentile(late, 95)),
+        "missed_deadlines": int(np.sum(late > 1000 * dt)),
+        "fault": next((x["fault"] for x in lines if x.get("fault")), None),
+    }
+
+
+def explain(log: dict[str, Any] | None, numbers: dict[str, dict[str, float]], dt: float) -> list[str]:
+    """Plain sentences attributing the sim/real gap to what the log and the filtered simulation show."""
+    if log is None:
+        return ["no step log: run `tbench hw report --log PATH` with the trial's log to attribute the gap"]
+    lines = []
+    if log["limited_share"] > 0.2:
+        lines.append(
+            f"the safety filter held back the commands on {100 * log['limited_share']:.0f} % of steps "
+            f"(mean gap {log['mean_gap_m']:.3f} m between commanded and sent lengths): the robot could not follow "
+            "the policy, the unfiltered simulation could"
+        )
+    filtered = numbers.get("simulation_filtered")
+    if filtered is not None:
+        free, hw = numbers["simulation"], numbers["hardware"]
+        gap, left = abs(free["com_drift_m"] - hw["com_drift_m"]), abs(filtered["com_drift_m"] - hw["com_drift_m"])
+        closes = left <= 0.5 * gap  # the filter explains the gap when simulating through it closes at least half
+        lines.append(
+            f"simulated through the same filter the policy moves {filtered['com_drift_m']:.2f} m "
+            f"(unfiltered {free['com_drift_m']:.2f} m, hardware {hw['com_drift_m']:.2f} m): "
+            + ("the filter explains most of the gap" if closes else "the filter does not explain the gap")
+        )
+    if log["mocap_missing_share"] > 0.05:
+        lines.append(
+            f"{100 * log['mocap_missing_share']:.0f} % of control ticks had no complete MoCap frame "
+            "(the policy saw held positions and stale velocities)"
+        )
+    if log["missed_deadlines"] or log["late_ms_p95"] > 0.25 * 1000 * dt:
+        lines.append(
+            f"ticks came late (p95 {log['late_ms_p95']:.1f} ms of a {1000 * dt:.0f} ms period, "
+            f"{log['missed_deadlines']} missed deadlines): actions reached the motors later than in simulation"
+        )
+    if log["fault"]:
+        lines.append(f"the trial ended on a fault: {log['fault']}")
+    return lines or ["the log shows no filtering, dropped frames or latency that would explain a gap"]
+
+
+def report(
+    hw_results: Results,
+    figure: Path,
+    episodes: int = 5,
+    log: Path | None = None,
+    config: RobotConfig | None = None,
+) -> dict[str, Any]:
+    """Compare a hardware trial with simulation; writes ``figure`` (PNG) and returns the numbers and the reasons."""
     from matplotlib.figure import Figure
 
     cell = hw_results.cells[0]
     policy = Policy(hw_results.policy.path)
-    env = TensegrityEnv(task=cell.task, bars=policy.meta.bars, obs_mode=policy.meta.obs_mode, version=cell.version)
+    kwargs: dict[str, Any] = {
+        "task": cell.task,
+        "bars": policy.meta.bars,
+        "obs_mode": policy.meta.obs_mode,
+        "version": cell.version,
+    }
+    env = TensegrityEnv(**kwargs)
+    dt = env.robot.control_dt
     steps = max(cell.steps, 1)
-    seconds = steps * env.robot.control_dt
+    seconds = steps * dt
     hw_path = np.asarray(cell.path)
     assert cell.yaw_start is not None and cell.yaw_end is not None
-    hw = _figures(hw_path, seconds, cell.yaw_start, cell.yaw_end)
+    numbers: dict[str, Any] = {"hardware": _figures(hw_path, seconds, cell.yaw_start, cell.yaw_end)}
     sim = simulate(policy, env, steps, episodes)
     env.close()
-    sim_mean = {k: float(np.mean([s[k] for s in sim])) for k in ("forward_speed_m_s", "yaw_rate_deg_s", "com_drift_m")}
+    numbers["simulation"] = {k: float(np.mean([s[k] for s in sim])) for k in FIGURES}
+    if config is not None:
+        filtered_env = TensegrityEnv(**kwargs, perturbations=[SafetyFilter(config, dt)])
+        filtered = simulate(policy, filtered_env, steps, episodes)
+        filtered_env.close()
+        numbers["simulation_filtered"] = {k: float(np.mean([s[k] for s in filtered])) for k in FIGURES}
+    log_numbers = read_log(log, dt, 2 * cell.bars) if log is not None else None
     fig = Figure(figsize=(5, 4), dpi=100)
     ax = fig.subplots()
     for k, s in enumerate(sim):
@@ -80,4 +188,10 @@ def report(hw_results: Results, figure: Path, episodes: int = 5) -> dict[str, An
     ax.legend()
     figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(figure, metadata={"Software": None})
-    return {"hardware": hw, "simulation": sim_mean, "episodes": episodes, "figure": str(figure)}
+    return {
+        **numbers,
+        "log": log_numbers,
+        "reasons": explain(log_numbers, numbers, dt),
+        "episodes": episodes,
+        "figure": str(figure),
+    }

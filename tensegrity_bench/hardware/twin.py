@@ -16,7 +16,6 @@ import time
 import can
 import numpy as np
 
-from tensegrity_bench._mujoco import mujoco
 from tensegrity_bench.envs.robot import Robot
 from tensegrity_bench.hardware.bus import open_bus
 from tensegrity_bench.hardware.codec import CODECS, MITCodec
@@ -92,8 +91,7 @@ class DigitalTwin:
         self.frames_answered += 1
 
     def _run(self) -> None:
-        model, data = self.robot.model, self.robot.data
-        dt = model.opt.timestep
+        dt = self.robot.model.opt.timestep
         mocap_every = 1.0 / MOCAP_HZ
         start = time.monotonic()
         sim_time = next_mocap = 0.0
@@ -102,7 +100,7 @@ class DigitalTwin:
                 self._handle(msg)
             target = time.monotonic() - start
             while sim_time < target:  # catch up with the wall clock, 1 ms at a time
-                mujoco.mj_step(model, data)
+                self.robot.physics_step()  # the model's motors, torque-speed limit included
                 sim_time += dt
                 if sim_time >= next_mocap:
                     caps = self.robot.caps()
