@@ -11,7 +11,6 @@ import pytest
 import torch
 
 from tensegrity_bench.evaluation.suites import SUITES, get_suite, quick
-from tensegrity_bench.perturbations import PERTURBATIONS
 from tensegrity_bench.policy import Policy
 
 from .test_cli import run_cli
@@ -62,7 +61,13 @@ def test_flat_policy_through_the_quick_robustness_suite(tmp_path: Path, monkeypa
     assert results["policy"]["sha256"] == Policy(policy).sha256
     made = results["provenance"]  # which machine and libraries made it: bit-exact only on the same
     assert made["machine"]["cpu"] and made["python"] and made["packages"]["mujoco"] and made["packages"]["torch"]
-    assert {c["perturbation"] for c in results["cells"]} == set(PERTURBATIONS)
+    assert {c["perturbation"] for c in results["cells"]} == {
+        "stiffness",
+        "obs_noise",
+        "slope",
+        "dynamic_stiffness",
+        "actuation_bias",
+    }
     assert len(results["cells"]) == len(get_suite("robustness").cells)
     for cell in results["cells"]:
         assert cell["episodes"] == 2 and not cell["flagged"]
@@ -305,8 +310,8 @@ def test_reproduce_reruns_a_results_file_and_refuses_another_policy(
 
 def test_runner_hooks_see_every_step_and_replace_the_planner(tmp_path: Path) -> None:
     """A per-step callback and a planner argument instead of patching the runner (Hooks)."""
+    from tensegrity_bench.evaluation.episode import Hooks
     from tensegrity_bench.evaluation.evaluate import evaluate
-    from tensegrity_bench.evaluation.runner import Hooks
     from tensegrity_bench.evaluation.suites import quick
 
     policy = Policy(write(tmp_path / "g.pt", EdgePolicy(), obs_mode="graph"))

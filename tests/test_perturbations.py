@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from tensegrity_bench.perturbations import (
+from tensegrity_bench.envs.perturbations import (
     PERTURBATIONS,
     Perturbation,
     make_perturbation,
@@ -127,9 +127,9 @@ def test_a_users_model_edits_are_undone_at_the_next_reset() -> None:
     """Friction, masses and a cable's stiffness edited by a plugin perturbation leave no trace."""
     import mujoco
 
+    from tensegrity_bench.envs.perturbations import PERTURBATIONS, Perturbation, register_perturbation
     from tensegrity_bench.envs.robot import Robot
     from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
-    from tensegrity_bench.perturbations import PERTURBATIONS, Perturbation, register_perturbation
 
     name = "test-heavy-and-slippery"
     if name not in PERTURBATIONS:
@@ -183,3 +183,11 @@ def test_a_hook_written_against_the_env_still_gets_the_env_with_a_warning() -> N
     env.reset(seed=0)
     env.step(np.zeros(6, dtype=np.float32))
     assert seen == [env, env.robot]
+
+
+def test_the_old_import_path_is_the_same_registry() -> None:
+    import tensegrity_bench.envs.perturbations as new
+    import tensegrity_bench.perturbations as old
+
+    assert old.PERTURBATIONS is new.PERTURBATIONS and old.Perturbation is new.Perturbation
+    assert set(old.__all__) <= set(dir(new))

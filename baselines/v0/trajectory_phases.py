@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tensegrity_bench.evaluation import runner, trajectory
+from tensegrity_bench.evaluation import trajectory
+from tensegrity_bench.evaluation.episode import Episode, Hooks
 from tensegrity_bench.evaluation.evaluate import evaluate
 from tensegrity_bench.evaluation.results import read_results
 from tensegrity_bench.evaluation.suites import TASKS as PRIMITIVES
@@ -43,14 +44,14 @@ def phases(results_path: Path, ccw_only: bool = False) -> dict[str, float | bool
         raise ValueError(f"{results_path}: expected a trajectory-suite results file, got suite {recorded.suite!r}")
     ran, rest = collections.Counter(), collections.Counter()
 
-    def count(episode: runner.Episode, primitive: str) -> None:  # primitive: whose policy chose the action
+    def count(episode: Episode, primitive: str) -> None:  # primitive: whose policy chose the action
         ran[primitive] += 1
         path = episode.path
         if len(path) > REST_WINDOW and np.linalg.norm(path[-1] - path[-REST_WINDOW]) < REST_BELOW:
             rest[primitive] += 1
 
     policies = {task: Policy(entry.path) for task, entry in recorded.primitives.items()}
-    hooks = runner.Hooks(on_step=count, planner=_ccw_only_plan if ccw_only else None)
+    hooks = Hooks(on_step=count, planner=_ccw_only_plan if ccw_only else None)
     again = evaluate(get_suite("trajectory-v0"), policies, seed=recorded.seed, workers=0, hooks=hooks)
     reached = [
         (a["waypoints_reached"], b["waypoints_reached"])

@@ -26,9 +26,9 @@ import numpy as np
 
 import tensegrity_bench  # noqa: F401  (registers the env ids)
 from tensegrity_bench.atomic import atomic_path
+from tensegrity_bench.envs.perturbations import PERTURBATIONS
 from tensegrity_bench.envs.robot import Robot
 from tensegrity_bench.morphology import load_morphology
-from tensegrity_bench.perturbations import PERTURBATIONS
 
 STEP_MOTOR = 0  # motor_0_2, the first actuator
 SETTLE_S = 5.0  # s at nominal commands before a measurement

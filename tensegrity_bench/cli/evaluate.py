@@ -187,8 +187,8 @@ def info() -> None:
     """List the registered tasks, perturbations (with levels), suites and plugins."""
     from tensegrity_bench import plugins
     from tensegrity_bench.envs import TASKS, env_id, task_versions
+    from tensegrity_bench.envs.perturbations import PERTURBATIONS
     from tensegrity_bench.evaluation.suites import SUITES, get_suite
-    from tensegrity_bench.perturbations import PERTURBATIONS
 
     console = Console()
     tasks = Table(title="tasks")

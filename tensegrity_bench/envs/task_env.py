@@ -22,10 +22,10 @@ from gymnasium import spaces
 
 from tensegrity_bench.envs.geometry import ActionMap, heading
 from tensegrity_bench.envs.observation import NODE_DIM, observation_from_caps, observation_space, zero_observation
+from tensegrity_bench.envs.perturbations import Perturbation, parse_perturbations
 from tensegrity_bench.envs.tasks import TASK_DIM, Task, make_task, task_versions
 from tensegrity_bench.envs.versions import ENV_VERSIONS, LATEST_VERSION, EnvVersion
 from tensegrity_bench.generator.graph import EDGE_TYPES, edge_arrays
-from tensegrity_bench.perturbations import Perturbation, parse_perturbations
 
 BLOW_UP_SPEED = 500.0  # m/s or rad/s: beyond any real motion (a rod spinning on its axis downhill stays under it)
 

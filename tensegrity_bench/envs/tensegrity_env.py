@@ -26,7 +26,7 @@ The step itself (action mapping, perturbations, reward, ``info``, observation) i
 :class:`~tensegrity_bench.envs.task_env.TaskEnv`'s, shared with the hardware env; this class adds
 the MuJoCo robot, its morphology and rendering.
 
-Perturbations (``perturbations=[("slope", 10.0), ...]``, see :mod:`tensegrity_bench.perturbations`)
+Perturbations (``perturbations=[("slope", 10.0), ...]``, see :mod:`tensegrity_bench.envs.perturbations`)
 draw from the episode RNG and are undone at every reset.
 
 Episodes end by the time limit that ``gymnasium.make`` adds (v0: 500 steps = 10 s). v0 episodes

@@ -9,9 +9,10 @@ from collections.abc import Callable, Iterator
 
 from tensegrity_bench import __version__
 from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
+from tensegrity_bench.evaluation.episode import NO_HOOKS, Hooks, episode_seed
 from tensegrity_bench.evaluation.metrics import aggregate
 from tensegrity_bench.evaluation.results import CellResult, PolicyRecord, Results, Summary
-from tensegrity_bench.evaluation.runner import NO_HOOKS, CellJob, Hooks, Runner, episode_seed
+from tensegrity_bench.evaluation.runner import CellJob, Runner
 from tensegrity_bench.evaluation.suites import Suite
 from tensegrity_bench.policy import Policy, PolicyError
 from tensegrity_bench.provenance import provenance
@@ -46,7 +47,7 @@ def evaluate(
 ) -> Results:
     """Run ``suite`` with one policy per primitive task it needs; returns the results record.
 
-    ``hooks`` (:class:`tensegrity_bench.evaluation.runner.Hooks`): a per-step callback and a
+    ``hooks`` (:class:`tensegrity_bench.evaluation.episode.Hooks`): a per-step callback and a
     trajectory planner, run in this process (``workers`` must be 0 with hooks).
 
     Raises:

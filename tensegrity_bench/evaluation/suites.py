@@ -18,8 +18,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
+from tensegrity_bench.envs.perturbations import PERTURBATIONS
 from tensegrity_bench.envs.versions import EPISODE_STEPS
-from tensegrity_bench.perturbations import PERTURBATIONS
 from tensegrity_bench.registry import Registry
 
 if TYPE_CHECKING:

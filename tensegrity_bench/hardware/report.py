@@ -22,12 +22,12 @@ from typing import Any
 
 import numpy as np
 
+from tensegrity_bench.envs.perturbations import Perturbation
 from tensegrity_bench.envs.robot import Robot
 from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
 from tensegrity_bench.evaluation.results import Results
 from tensegrity_bench.hardware.config import RobotConfig
 from tensegrity_bench.hardware.safety import CommandFilter
-from tensegrity_bench.perturbations import Perturbation
 from tensegrity_bench.policy import Policy
 
 LIMITED_M = 1e-3  # m: a sent length this far from the commanded one was held back by the filter
