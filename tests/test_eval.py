@@ -327,3 +327,19 @@ def test_runner_hooks_see_every_step_and_replace_the_planner(tmp_path: Path) -> 
     assert {p for _, p in seen} == {"turn-ccw"}  # the planner chose every step's primitive
     with pytest.raises(ValueError, match="hooks run in this process"):
         evaluate(suite, dict.fromkeys(("tracking", "turn-ccw", "turn-cw"), policy), workers=1, hooks=hooks)
+
+
+def test_the_eval_table_fits_80_columns_with_a_summary_per_family() -> None:
+    from rich.console import Console
+
+    from tensegrity_bench.cli.evaluate import _print_table
+    from tensegrity_bench.evaluation.results import read_results
+
+    console = Console(width=80, record=True)
+    _print_table(console, read_results(ROOT / "results" / "v0" / "robustness-g-sac-2-3bar-s0.json"))
+    lines = console.export_text().splitlines()
+    assert max(len(line) for line in lines) <= 80
+    text = "\n".join(lines)
+    sections = [line.strip() for line in lines if line.strip() and "  " not in line.strip()]
+    assert {"stiffness", "obs_noise", "slope", "dynamic_stiffness", "actuation_bias"} <= set(sections)
+    assert text.count("tracking: mean of") == 5 and "turn-cw 3b [0.4, 3.0]" in text

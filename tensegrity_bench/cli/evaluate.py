@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -13,7 +14,7 @@ from tensegrity_bench.cli.errors import UserError, check_new_file, check_writabl
 from tensegrity_bench.cli.progress import progress_bar
 
 if TYPE_CHECKING:
-    from tensegrity_bench.evaluation.results import Results
+    from tensegrity_bench.evaluation.results import CellResult, Results
 
 HEADLINE = {  # the metrics shown in the summary table, per task
     "tracking": ("rms_final_distance", "approach", "success", "return"),
@@ -165,21 +166,52 @@ def eval_cmd(
         typer.echo(note, err=True)
 
 
+def _cell_label(cell: CellResult) -> str:
+    """A cell as its table row names it: task, bars, level or waypoint offset (the family is the section)."""
+    label = f"{cell.task} {cell.bars}b"
+    if cell.level is not None:
+        label += f" {json.dumps(cell.level)}"
+    if cell.offset_deg is not None:
+        label += f" {cell.offset_deg:+g}°"
+    return label
+
+
 def _print_table(console: Console, results: Results) -> None:
-    table = Table(title=f"{results.suite} v{results.suite_version}{' (quick)' if results.quick else ''}")
-    table.add_column("cell")
-    table.add_column("n", justify="right")
-    table.add_column("mean [95 % CI]")
-    table.add_column("flagged", justify="right")
+    """One row per cell and headline metric, a section per perturbation family closed by its summary:
+    the headline metric's mean over the family's cells per task, and its flagged episodes. Fits 80 columns."""
+    from rich import box
+
+    title = f"{results.suite} v{results.suite_version}{' (quick)' if results.quick else ''}"
+    table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False)
+    table.add_column("cell", overflow="fold", max_width=22)
+    table.add_column("metric", no_wrap=True)
+    table.add_column("mean [95 % CI]", max_width=26)
+    table.add_column("n (flag.)", justify="right", no_wrap=True)
+    families: dict[str, list[CellResult]] = {}
     for cell in results.cells:
-        names = HEADLINE.get(cell.task, TRAJECTORY_HEADLINE)
-        lines = []
-        for metric in names:
-            m = cell.metrics.get(metric)
-            if m:
-                mean, low, high = m.floats()
-                lines.append(f"{metric} {mean:.3g} [{low:.3g}, {high:.3g}]")
-        table.add_row(cell.key, str(cell.episodes), "\n".join(lines), str(len(cell.flagged)))
+        families.setdefault(cell.perturbation, []).append(cell)
+    for family, cells in families.items():
+        table.add_row(f"[bold]{family}[/bold]", "", "", "")
+        for cell in cells:
+            names = [m for m in HEADLINE.get(cell.task, TRAJECTORY_HEADLINE) if m in cell.metrics]
+            for k, metric in enumerate(names):
+                mean, low, high = cell.metrics[metric].floats()
+                first = k == 0
+                table.add_row(
+                    _cell_label(cell) if first else "",
+                    metric,
+                    f"{mean:.3g} [{low:.3g}, {high:.3g}]",
+                    f"{cell.episodes} ({len(cell.flagged)})" if first else "",
+                )
+        for task in dict.fromkeys(c.task for c in cells):
+            same = [c for c in cells if c.task == task]
+            metric = next(iter(HEADLINE.get(task, TRAJECTORY_HEADLINE)))
+            means = [c.metrics[metric].floats()[0] for c in same if metric in c.metrics]
+            if len(means) > 1:
+                label = f"[italic]{task}: mean of {len(means)}[/italic]"
+                flagged = sum(len(c.flagged) for c in same)
+                table.add_row(label, metric, f"{sum(means) / len(means):.3g}", f"({flagged})")
+        table.add_section()
     console.print(table)
 
 
