@@ -156,7 +156,7 @@ def hw_report_cmd(
     robot = _config(config) if config is not None else None
     check_writable_dir(out.parent, "--out")
     try:
-        numbers = report(data, out, episodes, log, robot)
+        numbers = report(data, out, episodes, log, robot, on_progress=lambda line: typer.echo(line, err=True))
     except (PolicyError, ValueError) as err:
         raise UserError(str(err)) from None
     sides = ["hardware", "simulation", *(["simulation_filtered"] if robot is not None else [])]

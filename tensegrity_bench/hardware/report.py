@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -62,8 +63,15 @@ class SafetyFilter(Perturbation):
         return self.filter(lengths)
 
 
-def simulate(policy: Policy, env: TensegrityEnv, steps: int, episodes: int, seed: int = 0) -> list[dict[str, Any]]:
-    """Simulated episodes of ``policy`` in ``env`` lasting ``steps`` control steps."""
+def simulate(
+    policy: Policy,
+    env: TensegrityEnv,
+    steps: int,
+    episodes: int,
+    seed: int = 0,
+    on_episode: Callable[[int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Simulated episodes of ``policy`` in ``env`` lasting ``steps`` control steps (``on_episode(k)`` after each)."""
     out = []
     policy.bind(env)
     seconds = steps * env.robot.control_dt
@@ -78,6 +86,8 @@ def simulate(policy: Policy, env: TensegrityEnv, steps: int, episodes: int, seed
                 break
         p = np.asarray(path)
         out.append({"path": _start_frame(p, yaw0), **_figures(p, seconds, yaw0, info["yaw"])})
+        if on_episode is not None:
+            on_episode(k + 1)
     return out
 
 
@@ -147,8 +157,18 @@ def report(
     episodes: int = 5,
     log: Path | None = None,
     config: RobotConfig | None = None,
+    on_progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Compare a hardware trial with simulation; writes ``figure`` (PNG) and returns the numbers and the reasons."""
+    """Compare a hardware trial with simulation; writes ``figure`` (PNG) and returns the numbers and the reasons.
+
+    ``on_progress(line)`` hears of every simulated episode (a report of a long trial takes minutes).
+    """
+
+    def progress(side: str) -> Callable[[int], None] | None:
+        if on_progress is None:
+            return None
+        return lambda k: on_progress(f"simulated {side} episode {k}/{episodes} ({steps} steps)")
+
     from matplotlib.figure import Figure
 
     cell = hw_results.cells[0]
@@ -166,12 +186,12 @@ def report(
     hw_path = np.asarray(cell.path)
     assert cell.yaw_start is not None and cell.yaw_end is not None
     numbers: dict[str, Any] = {"hardware": _figures(hw_path, seconds, cell.yaw_start, cell.yaw_end)}
-    sim = simulate(policy, env, steps, episodes)
+    sim = simulate(policy, env, steps, episodes, on_episode=progress("unfiltered"))
     env.close()
     numbers["simulation"] = {k: float(np.mean([s[k] for s in sim])) for k in FIGURES}
     if config is not None:
         filtered_env = TensegrityEnv(**kwargs, perturbations=[SafetyFilter(config, dt)])
-        filtered = simulate(policy, filtered_env, steps, episodes)
+        filtered = simulate(policy, filtered_env, steps, episodes, on_episode=progress("filtered"))
         filtered_env.close()
         numbers["simulation_filtered"] = {k: float(np.mean([s[k] for s in filtered])) for k in FIGURES}
     log_numbers = read_log(log, dt, 2 * cell.bars) if log is not None else None
