@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 
 import pytest
 
-from tensegrity_bench.cli import main
+from tensegrity_bench.cli import app, main
 from tensegrity_bench.generator.spec import SpecError, load_spec, parse_overrides
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def run_cli(args: list[str], monkeypatch: pytest.MonkeyPatch) -> int:
@@ -163,3 +166,64 @@ def test_progress_prints_plain_lines_off_a_terminal(monkeypatch: pytest.MonkeyPa
         "nominal: env steps: 250 / 1,000 (25 %), 0 s elapsed",
         "nominal: env steps: 500 / 1,000 (50 %), 0 s elapsed",
     ]
+
+
+def _documented_commands() -> list[tuple[str, str, bool]]:
+    """Every ``tbench ...`` in the READMEs: (file, command, whole) -- code-block lines are whole commands,
+    inline code spans may only name a subcommand or an option (`tbench train --task`)."""
+    import re
+
+    found = []
+    for name in ("README.md", "results/README.md", "results/v0/README.md"):
+        text = (ROOT / name).read_text()
+        for block in re.findall(r"^```[a-z]*\n(.*?)^```", text, re.S | re.M):
+            lines = [line.split("  #")[0].strip() for line in block.splitlines() if line.startswith("tbench ")]
+            found += [(name, line, True) for line in lines]
+        found += [(name, " ".join(span.split()), False) for span in re.findall(r"`(tbench [^`]+)`", text)]
+    return found
+
+
+try:  # typer vendors click from 0.2x on; older ones use click itself
+    from typer._click.exceptions import UsageError
+except ImportError:  # pragma: no cover
+    from click.exceptions import UsageError
+
+
+def _parse(line: str, whole: bool = True) -> None:
+    """Parse a command line against the CLI as click does before running it (raises UsageError)."""
+    import shlex
+
+    import typer.main
+
+    # Prose marks optional parts as [--opt VALUE]: parse them as given.
+    words = [w for w in shlex.split(line.replace("[", "").replace("]", "")) if w != "..."]  # "..." = and so on
+    command, rest = typer.main.get_command(app), words[1:]
+    while hasattr(command, "commands") and rest and rest[0] in command.commands:
+        command = command.commands[rest.pop(0)]
+    if hasattr(command, "commands"):  # a group alone (`tbench plot`): prose may name it
+        assert not whole and not rest, f"`{line}` names no subcommand"
+        return
+    with contextlib.suppress(typer.Exit):  # --help and the like
+        command.make_context(command.name, rest)
+
+
+def test_every_documented_command_parses_against_the_cli() -> None:
+    """The READMEs' commands use subcommands and options that exist (a docs check: none drifts)."""
+    commands = _documented_commands()
+    assert len(commands) > 60
+    for name, line, whole in commands:
+        try:
+            try:
+                _parse(line, whole)
+            except UsageError as err:  # prose may name an option or a subcommand alone: they must exist
+                message = err.format_message()
+                if whole or not ("requires an argument" in message or message.startswith("Missing")):
+                    raise
+                if "requires an argument" in message:
+                    _parse(f"{line} VALUE", whole)
+        except UsageError as err:
+            raise AssertionError(f"{name}: `{line}`: {err.format_message()}") from None
+    with pytest.raises(UsageError, match="No such option"):
+        _parse("tbench train --algo m-sac --no-such-option")
+    with pytest.raises(UsageError, match="valid integer"):
+        _parse("tbench train --algo m-sac --steps many")
