@@ -77,7 +77,7 @@ def _tracking_potential(p: np.ndarray, p0: np.ndarray, target: np.ndarray) -> fl
     d_tr = (target - p0) / np.linalg.norm(target - p0)
     rel = p - p0
     d_a = d_tr @ rel
-    d_b = abs(np.cross(d_tr, rel))
+    d_b = abs(d_tr[0] * rel[1] - d_tr[1] * rel[0])  # |d_tr x (p - p0)| in the plane
     return LAMBDA_1 * d_a * math.exp(-(d_b**2) / (2 * SIGMA_TR**2)) - LAMBDA_2 * np.linalg.norm(p - target)
 
 
@@ -210,7 +210,7 @@ V1_TURN_DEAD_ZONE, V1_TURN_DRIFT, V1_ALIVE, V1_STOP = 0.5, 50.0, 0.1, 0.1
 def _v1_tracking_potential(p: np.ndarray, p0: np.ndarray, target: np.ndarray) -> float:
     u = (target - p0) / np.linalg.norm(target - p0)
     rel = p - p0
-    d_a, d_b = float(u @ rel), float(abs(np.cross(u, rel)))
+    d_a, d_b = float(u @ rel), float(abs(u[0] * rel[1] - u[1] * rel[0]))
     ditch = 150.0 * (1.0 - abs(V1_TRACK_D - d_a) / V1_TRACK_D) * math.exp(-(d_b**2) / (2 * V1_TRACK_SIGMA**2))
     return (2.0 / 3.0) * (ditch - 50.0 * float(np.linalg.norm(p - target)))
 
