@@ -23,7 +23,7 @@ def fake_results(suite_name: str, sha: str, algo: str = "g-sac-2", score: float 
     """A results file as `tbench eval` writes it, built with the results record (episodes made up, summaries
     computed); returned as its JSON so a test can break it."""
     from tensegrity_bench.evaluation.metrics import aggregate
-    from tensegrity_bench.evaluation.results import CellResult, PolicyRecord, Results, Summary
+    from tensegrity_bench.evaluation.results import CellResult, PolicyRecord, Results
 
     suite = get_suite(suite_name)
     cells = []
@@ -33,19 +33,7 @@ def fake_results(suite_name: str, sha: str, algo: str = "g-sac-2", score: float 
         values = {name: (score + spread).tolist() for name in names}
         metrics = aggregate(values, 0 + index)  # seed 0, as the file says
         per_episode = [{"seed": k, "steps": 500, **{n: values[n][k] for n in names}} for k in range(cell.episodes)]
-        cells.append(
-            CellResult(
-                key=cell.key,
-                task=cell.trajectory or cell.task,
-                bars=cell.bars,
-                perturbation=cell.perturbation,
-                level=list(cell.level) if isinstance(cell.level, tuple) else cell.level,
-                episodes=cell.episodes,
-                steps=cell.steps,
-                metrics={k: Summary(**v) for k, v in metrics.items()},
-                per_episode=per_episode,
-            )
-        )
+        cells.append(CellResult.for_cell(cell, metrics, per_episode=per_episode))
     meta = {"format": 1, "obs_mode": "graph", "task": "tracking", "bars": 3, "algo": algo, "name": sha}
     policy = PolicyRecord(f"{sha}.pt", sha, meta)
     return Results(suite.name, suite.version, policy, cells, seed=0).to_json()

@@ -11,7 +11,7 @@ from tensegrity_bench import __version__
 from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
 from tensegrity_bench.evaluation.episode import NO_HOOKS, Hooks, episode_seed
 from tensegrity_bench.evaluation.metrics import aggregate
-from tensegrity_bench.evaluation.results import CellResult, PolicyRecord, Results, Summary
+from tensegrity_bench.evaluation.results import CellResult, PolicyRecord, Results
 from tensegrity_bench.evaluation.runner import CellJob, Runner
 from tensegrity_bench.evaluation.suites import Suite
 from tensegrity_bench.policy import Policy, PolicyError
@@ -85,18 +85,10 @@ def evaluate(
             for ep in episodes:
                 for name, value in ep["metrics"].items():
                     values.setdefault(name, []).append(float(value))
-            record = CellResult(
-                key=cell.key,
-                task=cell.trajectory or cell.task,
-                bars=cell.bars,
-                perturbation=cell.perturbation,
-                level=list(cell.level) if isinstance(cell.level, tuple) else cell.level,
-                offset_deg=cell.offset_deg,
-                version=cell.version,
+            record = CellResult.for_cell(
+                cell,
+                aggregate(dict(values), seed + index),
                 morphology=morphologies[index],
-                episodes=cell.episodes,
-                steps=cell.steps,
-                metrics={k: Summary(**v) for k, v in aggregate(dict(values), seed + index).items()},
                 flagged=[{"seed": ep["seed"], "flags": ep["flags"]} for ep in episodes if ep["flags"]],
                 per_episode=[
                     {

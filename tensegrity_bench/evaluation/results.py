@@ -87,6 +87,24 @@ class CellResult:
     yaw_start: float | None = None  # hardware: rad
     yaw_end: float | None = None
 
+    @classmethod
+    def for_cell(cls, cell: Any, summaries: dict[str, dict[str, float]], **rest: Any) -> CellResult:
+        """The results of a suite :class:`~tensegrity_bench.evaluation.suites.Cell`, its metric summaries as
+        :func:`~tensegrity_bench.evaluation.metrics.aggregate` gives them; ``rest``: the other fields."""
+        return cls(
+            key=cell.key,
+            task=cell.trajectory or cell.task,
+            bars=cell.bars,
+            perturbation=cell.perturbation,
+            level=list(cell.level) if isinstance(cell.level, tuple) else cell.level,
+            offset_deg=cell.offset_deg,
+            version=cell.version,
+            episodes=cell.episodes,
+            steps=cell.steps,
+            metrics={k: Summary(**v) for k, v in summaries.items()},
+            **rest,
+        )
+
     def to_json(self) -> dict[str, Any]:
         """The cell's JSON object (the hardware-only fields only where set)."""
         out: dict[str, Any] = {
