@@ -473,3 +473,21 @@ def test_hw_report_attributes_a_standstill_to_the_slew_limit(tmp_path: Path, mon
     assert log["steps"] == 100 and log["limited_share"] > 0.2 and log["fault"] is None
     assert run_cli(["hw", "report", str(out), "--log", str(tmp_path / "nope.jsonl")], monkeypatch) == 2
     assert "--log" in capsys.readouterr().err
+
+
+def test_a_tripped_watchdog_refuses_the_next_reset() -> None:
+    """After a fault the robot needs looking at: the env will not re-enable the motors on reset."""
+    from dataclasses import replace
+
+    from tensegrity_bench.hardware.env import HardwareEnv
+
+    config = replace(load_config(EXAMPLE, ACTUATORS), stale_s=0.05)
+    frame = np.array([node["rest_position"] for node in load_morphology(3).graph["nodes"]])
+    mocap = _ReplayMocap([frame] * 3, config.markers)
+    hw = HardwareEnv(config, _ReplayMotors(config, [np.full(6, 0.5)] * 3), mocap, task="tracking")
+    hw.reset(seed=0)
+    time.sleep(0.1)  # the last frame is now older than stale_s
+    _, reward, terminated, _, info = hw.step(np.zeros(6, dtype=np.float32))
+    assert terminated and reward == 0.0 and info["failure"].startswith("MoCap stale")
+    with pytest.raises(RuntimeError, match="watchdog tripped"):
+        hw.reset(seed=1)

@@ -147,8 +147,11 @@ class HardwareRobot(CapFrame):
         """Enable the motors at the nominal lengths and wait for the first complete MoCap frame.
 
         The robot starts where it stands: the simulation's settling hold (``settle_steps``,
-        ``settle_lengths``) is not replayed on hardware.
+        ``settle_lengths``) is not replayed on hardware. A tripped watchdog stays tripped: after a
+        fault the robot needs looking at and a new env, not a reset.
         """
+        if self.watchdog.reason is not None:
+            raise RuntimeError(f"the watchdog tripped ({self.watchdog.reason}); check the robot and start a new trial")
         self.motors.enable()
         self.filter.last = None
         self._fault, self._sent = None, None
