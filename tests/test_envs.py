@@ -13,7 +13,11 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import tensegrity_bench  # noqa: F401  (registers the ids)
 from tensegrity_bench.envs import ENV_IDS
-from tensegrity_bench.envs.tasks import LAMBDA_1, LAMBDA_2, LAMBDA_C, LAMBDA_TURN, SIGMA_TR
+
+# The paper's reward constants (Sec. IV-C), written here rather than imported from the code under test.
+LAMBDA_1 = LAMBDA_2 = LAMBDA_TURN = 50.0
+LAMBDA_C = 0.01  # 1/m^2
+SIGMA_TR = 0.15  # m, the tracking potential's lateral tolerance (the authors' code)
 
 CASES = [(env_id, bars, mode) for env_id in ENV_IDS for bars in (3, 5) for mode in ("flat", "graph")]
 
