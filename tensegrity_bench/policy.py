@@ -50,7 +50,7 @@ class PolicyMeta:
     name: str
     format: int = POLICY_FORMAT
     version: int = 0  # task version trained on (tbench/<Task>-v<version>); files before v1 lack it: 0
-    morphology: str = ""  # SHA-256 digest of the morphology trained on (tensegrity_bench.morphology); "" unknown
+    morphology: str = ""  # SHA-256 digest of the morphology trained on (tensegrity_bench.generator.cache); "" unknown
 
     @classmethod
     def from_json(cls, text: str, source: str) -> PolicyMeta:

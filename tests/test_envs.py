@@ -321,7 +321,7 @@ def test_v0_ids_reproduce_the_episodes_recorded_before_v1(
 
 def test_torque_speed_limit_follows_the_authors_formula_and_bounds_reel_in() -> None:
     from tensegrity_bench.envs.robot import Robot, TorqueSpeedLimit
-    from tensegrity_bench.morphology import load_morphology
+    from tensegrity_bench.generator.cache import load_morphology
 
     robot = Robot(load_morphology(3))
     limit = TorqueSpeedLimit.of(robot.model)

@@ -271,7 +271,7 @@ def test_eval_on_a_users_morphology_file_names_its_digest(tmp_path: Path, monkey
     out = tmp_path / "m.json"
     args = ["eval", str(policy), "--suite", "nominal", "--quick", "--morphology", str(models / "prism5.xml")]
     assert run_cli([*args, "--out", str(out)], monkeypatch) == 0
-    from tensegrity_bench.morphology import load_morphology, load_morphology_file
+    from tensegrity_bench.generator.cache import load_morphology, load_morphology_file
 
     digest = load_morphology_file(models / "prism5.xml").digest
     assert digest != load_morphology(5).digest  # 350 N is not the family's 5-bar robot

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 import torch
 
+from tensegrity_bench.generator.cache import load_morphology
 from tensegrity_bench.hardware.bus import MotorBus
 from tensegrity_bench.hardware.codec import MITCodec, MITRanges, float_to_uint, uint_to_float
 from tensegrity_bench.hardware.config import HardwareConfigError, load_config
 from tensegrity_bench.hardware.mocap import MocapSource, UdpMocap, pack_frame, send_frame, unpack_frame
 from tensegrity_bench.hardware.run import free_udp_port, hw_eval
 from tensegrity_bench.hardware.safety import CommandFilter, Watchdog
-from tensegrity_bench.morphology import load_morphology
 from tensegrity_bench.policy import PolicyMeta, save_policy
 
 from .test_cli import run_cli

@@ -169,7 +169,7 @@ def test_v1_cable_sites_sit_on_the_cap_surface_facing_the_other_end() -> None:
 def test_a_generated_file_pair_loads_as_an_env_and_names_its_digest(tmp_path: Path) -> None:
     import gymnasium as gym
 
-    from tensegrity_bench.morphology import MorphologyError, load_morphology, load_morphology_file
+    from tensegrity_bench.generator.cache import MorphologyError, load_morphology, load_morphology_file
 
     for name, data in morphology_files(morphology(4), preview=False).items():
         (tmp_path / name).write_bytes(data)
@@ -212,3 +212,11 @@ def test_generate_mesh_writes_a_gltf_scene_trimesh_opens(bars: int, tmp_path: Pa
     low, high = scene.bounds
     assert low[2] > -1e-3 and 0.3 < high[2] < 1.5  # on the ground, about a rod long
     assert all(g.is_watertight for n, g in scene.geometry.items() if n.startswith(("rod_", "cap_")))
+
+
+def test_the_old_import_path_is_the_same_loader() -> None:
+    import tensegrity_bench.generator.cache as new
+    import tensegrity_bench.morphology as old
+
+    assert old.load_morphology is new.load_morphology and old.MorphologyError is new.MorphologyError
+    assert set(old.__all__) <= set(dir(new))

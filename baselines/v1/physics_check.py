@@ -28,7 +28,7 @@ import tensegrity_bench  # noqa: F401  (registers the env ids)
 from tensegrity_bench.atomic import atomic_path
 from tensegrity_bench.envs.perturbations import PERTURBATIONS
 from tensegrity_bench.envs.robot import Robot
-from tensegrity_bench.morphology import load_morphology
+from tensegrity_bench.generator.cache import load_morphology
 
 STEP_MOTOR = 0  # motor_0_2, the first actuator
 SETTLE_S = 5.0  # s at nominal commands before a measurement

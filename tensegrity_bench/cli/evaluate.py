@@ -98,7 +98,7 @@ def eval_cmd(
             raise UserError(f"--task {task!r} selects no cell of suite {suite!r}")
         chosen = replace(chosen, cells=cells)
     if morphology is not None:
-        from tensegrity_bench.morphology import MorphologyError, load_morphology_file
+        from tensegrity_bench.generator.cache import MorphologyError, load_morphology_file
 
         try:
             model = load_morphology_file(morphology)

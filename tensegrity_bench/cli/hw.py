@@ -21,8 +21,8 @@ TASKS = PRIMITIVES
 
 
 def _config(path: Path) -> RobotConfig:
+    from tensegrity_bench.generator.cache import load_morphology
     from tensegrity_bench.hardware.config import HardwareConfigError, load_config
-    from tensegrity_bench.morphology import load_morphology
 
     try:
         probe = load_config(path)
@@ -89,8 +89,8 @@ def hw_zero_cmd(
     dry_run: Annotated[bool, typer.Option(help="Send nothing.")] = False,
 ) -> None:
     """Set every driver's zero at its current position: do it with each cable at its config l_zero."""
+    from tensegrity_bench.generator.cache import load_morphology
     from tensegrity_bench.hardware.bus import MotorBus, open_bus
-    from tensegrity_bench.morphology import load_morphology
 
     cfg = _config(config)
     bus = None if dry_run else open_bus(cfg)

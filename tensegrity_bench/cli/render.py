@@ -34,7 +34,7 @@ def view(model: Annotated[str, typer.Argument(help="prismN (or N), e.g. prism5."
     import mujoco.viewer
 
     from tensegrity_bench._mujoco import mujoco
-    from tensegrity_bench.morphology import load_morphology
+    from tensegrity_bench.generator.cache import load_morphology
 
     m = mujoco.MjModel.from_xml_string(load_morphology(bars).xml)
     d = mujoco.MjData(m)

@@ -141,7 +141,7 @@ def train(
             raise UserError(f"--steps must be >= 1, got {steps}")
         snapshot_every = snapshot_every or 0
         if morphology is not None:
-            from tensegrity_bench.morphology import MorphologyError, load_morphology_file
+            from tensegrity_bench.generator.cache import MorphologyError, load_morphology_file
 
             try:
                 bars = load_morphology_file(morphology).spec.bars

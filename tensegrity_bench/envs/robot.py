@@ -28,8 +28,8 @@ import numpy as np
 
 from tensegrity_bench._mujoco import mujoco
 from tensegrity_bench.envs.geometry import ActionMap, CapFrame, heading
+from tensegrity_bench.generator.cache import LoadedMorphology
 from tensegrity_bench.generator.pose import yaw_matrix
-from tensegrity_bench.morphology import LoadedMorphology
 
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # everything the next physics step depends on
 

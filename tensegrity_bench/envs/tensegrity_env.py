@@ -59,7 +59,7 @@ from tensegrity_bench.envs.versions import (  # noqa: F401  (their old import pa
     RESET_SETTLE_STEPS,
     EnvVersion,
 )
-from tensegrity_bench.morphology import load_morphology, load_morphology_file
+from tensegrity_bench.generator.cache import load_morphology, load_morphology_file
 
 
 class TensegrityEnv(TaskEnv):

@@ -35,11 +35,11 @@ import numpy as np
 from tensegrity_bench.envs.geometry import CapFrame, member_ends, rod_ends
 from tensegrity_bench.envs.robot import Robot
 from tensegrity_bench.envs.versions import EnvVersion
+from tensegrity_bench.generator.cache import load_morphology
 from tensegrity_bench.hardware.bus import MotorBus
 from tensegrity_bench.hardware.config import RobotConfig
 from tensegrity_bench.hardware.mocap import MocapSource
 from tensegrity_bench.hardware.safety import CommandFilter, Watchdog
-from tensegrity_bench.morphology import load_morphology
 
 VELOCITY_SMOOTHING = 0.5  # weight of the previous velocity estimate in the MoCap difference filter
 FIRST_FRAME_TIMEOUT = 2.0  # s to wait for MoCap at reset

@@ -25,11 +25,11 @@ from tensegrity_bench.envs.tasks import Tracking, Turning
 from tensegrity_bench.evaluation import metrics
 from tensegrity_bench.evaluation.results import CellResult, PolicyRecord, Results, Summary
 from tensegrity_bench.evaluation.suites import get_suite
+from tensegrity_bench.generator.cache import load_morphology
 from tensegrity_bench.hardware.bus import MotorBus, open_bus
 from tensegrity_bench.hardware.config import RobotConfig, load_config
 from tensegrity_bench.hardware.env import HardwareEnv, open_log
 from tensegrity_bench.hardware.mocap import CsvMocap, MocapSource, UdpMocap
-from tensegrity_bench.morphology import load_morphology
 from tensegrity_bench.policy import Policy
 from tensegrity_bench.provenance import provenance
 

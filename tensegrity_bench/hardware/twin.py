@@ -17,11 +17,11 @@ import can
 import numpy as np
 
 from tensegrity_bench.envs.robot import Robot
+from tensegrity_bench.generator.cache import load_morphology
 from tensegrity_bench.hardware.bus import open_bus
 from tensegrity_bench.hardware.codec import CODECS, MITCodec
 from tensegrity_bench.hardware.config import RobotConfig
 from tensegrity_bench.hardware.mocap import send_frame
-from tensegrity_bench.morphology import load_morphology
 
 MOCAP_HZ = 100.0  # paper Sec. V
 MOCAP_NOISE = 0.002  # m, paper Sec. V
