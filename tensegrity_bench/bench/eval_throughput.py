@@ -19,7 +19,6 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
@@ -63,35 +62,37 @@ class _Episode:
     final_qpos: np.ndarray | None = None
 
 
+class _Recorder:
+    """Records every robot episode stepped while it observes (a :class:`Robot` observer)."""
+
+    def __init__(self) -> None:
+        self.episodes: list[_Episode] = []
+        self._current: dict[int, _Episode] = {}
+
+    def on_reset(self, robot: Robot) -> None:
+        self._current.pop(id(robot), None)  # the next control step, settling included, starts an episode
+
+    def before_step(self, robot: Robot, lengths: np.ndarray) -> None:
+        episode = self._current.get(id(robot))
+        if episode is None:
+            state = np.empty(mujoco.mj_stateSize(robot.model, _STATE))
+            mujoco.mj_getState(robot.model, robot.data, state, _STATE)
+            episode = self._current[id(robot)] = _Episode(robot.bars, robot.morph.xml, robot.substeps, state)
+            self.episodes.append(episode)
+        episode.ctrl.append(np.array(lengths, dtype=float))
+        episode.stiffness.append(robot.model.tendon_stiffness.copy())
+        episode.gravity.append(robot.model.opt.gravity.copy())
+
+    def after_step(self, robot: Robot) -> None:
+        self._current[id(robot)].final_qpos = robot.data.qpos.copy()
+
+
 @contextlib.contextmanager
 def _recording() -> Iterator[list[_Episode]]:
-    """Record every ``Robot`` episode stepped inside the block (patches ``Robot`` for its duration)."""
-    episodes: list[_Episode] = []
-    current: dict[int, _Episode] = {}
-    step, reset = Robot.step, Robot.reset
-
-    def recording_reset(self: Robot, *args: Any, **kwargs: Any) -> None:
-        current.pop(id(self), None)  # the next control step, settling included, starts an episode
-        reset(self, *args, **kwargs)
-
-    def recording_step(self: Robot, lengths: np.ndarray) -> None:
-        episode = current.get(id(self))
-        if episode is None:
-            state = np.empty(mujoco.mj_stateSize(self.model, _STATE))
-            mujoco.mj_getState(self.model, self.data, state, _STATE)
-            episode = current[id(self)] = _Episode(self.bars, self.morph.xml, self.substeps, state)
-            episodes.append(episode)
-        episode.ctrl.append(np.array(lengths, dtype=float))
-        episode.stiffness.append(self.model.tendon_stiffness.copy())
-        episode.gravity.append(self.model.opt.gravity.copy())
-        step(self, lengths)
-        episode.final_qpos = self.data.qpos.copy()
-
-    Robot.step, Robot.reset = recording_step, recording_reset  # type: ignore[method-assign]
-    try:
-        yield episodes
-    finally:
-        Robot.step, Robot.reset = step, reset  # type: ignore[method-assign]
+    """Record every ``Robot`` episode stepped inside the block (through ``Robot.observed``)."""
+    recorder = _Recorder()
+    with Robot.observed(recorder):
+        yield recorder.episodes
 
 
 def _replay(episodes: list[_Episode]) -> tuple[float, bool]:

@@ -19,10 +19,12 @@ that step integrates from, four numpy ufuncs per substep.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import functools
 import math
-from typing import Any
+from collections.abc import Iterator
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -89,8 +91,20 @@ def _compiled(xml: str) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(xml)
 
 
+class RobotObserver(Protocol):
+    """What :meth:`Robot.observed` calls: at each reset (before placing), around each control step."""
+
+    def on_reset(self, robot: Robot) -> None: ...
+
+    def before_step(self, robot: Robot, lengths: np.ndarray) -> None: ...
+
+    def after_step(self, robot: Robot) -> None: ...
+
+
 class Robot(CapFrame):
     """A MuJoCo model of an N-bar prism with vectorised accessors for its end caps."""
+
+    observers: ClassVar[list[RobotObserver]] = []  # see observed()
 
     def __init__(self, morph: LoadedMorphology, heading_sign: float = 1.0) -> None:
         super().__init__(morph.spec.bars)
@@ -218,14 +232,32 @@ class Robot(CapFrame):
 
     def step(self, lengths: np.ndarray) -> None:
         """Hold the length commands for one control step (``substeps`` physics steps)."""
+        for observer in Robot.observers:
+            observer.before_step(self, lengths)
         self.data.ctrl[:] = lengths
         if self._speed_limit is not None:
             self._speed_limit.step(self.model, self.data, self.substeps)
-            return
-        mujoco.mj_step2(self.model, self.data)
-        if self.substeps > 1:
-            mujoco.mj_step(self.model, self.data, self.substeps - 1)
-        mujoco.mj_step1(self.model, self.data)
+        else:
+            mujoco.mj_step2(self.model, self.data)
+            if self.substeps > 1:
+                mujoco.mj_step(self.model, self.data, self.substeps - 1)
+            mujoco.mj_step1(self.model, self.data)
+        for observer in Robot.observers:
+            observer.after_step(self)
+
+    @classmethod
+    @contextlib.contextmanager
+    def observed(cls, observer: RobotObserver) -> Iterator[None]:
+        """Show every robot's resets and control steps inside the block to ``observer`` (this process only).
+
+        For instruments that need the physics boundary itself (``tbench bench-eval`` records the
+        episodes it replays with bare MuJoCo); an env and a task need none of it.
+        """
+        cls.observers.append(observer)
+        try:
+            yield
+        finally:
+            cls.observers.remove(observer)
 
     def physics_step(self) -> None:
         """One physics step (the motors' torque-speed limit set first), from and to a state after ``mj_step1``.
@@ -296,6 +328,8 @@ class Robot(CapFrame):
         The robot then holds ``settle_lengths`` (default: the nominal lengths) for ``settle_steps``
         control steps, so contacts and any model edits take hold before the first observation.
         """
+        for observer in Robot.observers:
+            observer.on_reset(self)
         hold = self.nominal_length if settle_lengths is None else settle_lengths
         key = int(rng.choice(self.rest_keys))
         mujoco.mj_resetDataKeyframe(self.model, self.data, key)
