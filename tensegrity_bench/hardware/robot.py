@@ -13,13 +13,14 @@ period, graph) is the same MJCF the simulation compiles. One ``step``:
 4. it logs one JSON line: commanded and sent lengths (m), the CAN frames sent and received, the
    MoCap frame, the tick's lateness and the fault.
 
-A tick with no complete MoCap frame keeps the last caps (the watchdog trips once they are older
-than ``stale_s``). The CoM is the end-cap centroid (every rod is symmetric); joint speeds for a
-task's stop-termination (v1 turning: standing still) are estimated per rod from its two caps
-(centre velocity and the angular velocity across the rod; the spin about its own axis is invisible
-to MoCap), so near the threshold the stop can fall a step earlier or later than MuJoCo's exact
-joint velocities would put it; the actual cable
-lengths are those the motors report, or the sent ones until every motor has answered.
+A tick with no new complete MoCap frame keeps the last caps and velocities (the watchdog trips
+once they are older than ``stale_s``); velocities are differences over the frames' own timestamps.
+The CoM is the end-cap centroid (every rod is symmetric). Joint speeds for a task's
+stop-termination (v1 turning: standing still) are estimated per rod from its two caps (centre
+velocity and the angular velocity across the rod; the spin about its own axis is invisible to
+MoCap), so near the threshold the stop can fall a step earlier or later than MuJoCo's exact joint
+velocities would put it. The actual cable lengths are those the motors report, or the sent ones
+until every motor has answered.
 """
 
 from __future__ import annotations
@@ -79,22 +80,23 @@ class HardwareRobot(CapFrame):
         self._fault: str | None = None
         self._moved = False  # whether this episode has a velocity estimate yet
         self._sent: np.ndarray | None = None
-        self._next_tick = self._last_tick = self._start = 0.0
+        self._next_tick = self._start = 0.0
+        self._stamp = 0.0  # MoCap timestamp of the caps held, s
 
     # --- MoCap --------------------------------------------------------------------------------
-    def _read_caps(self) -> tuple[np.ndarray, dict[int, list[float]]] | None:
-        """The newest frame's end caps and markers (as logged), or None without a complete frame."""
+    def _read_caps(self) -> tuple[float, np.ndarray, dict[int, list[float]]] | None:
+        """The newest frame's timestamp, end caps and markers (as logged), or None without a complete frame."""
         frame = self.mocap.latest()
         if frame is None:
             return None
-        _, markers = frame
+        stamp, markers = frame
         caps = np.full((self.n_caps, 3), np.nan)
         for marker, cap in self.config.markers.items():
             if marker in markers:
                 caps[cap] = markers[marker]
         if np.isnan(caps).any():
             return None
-        return caps, {int(k): [round(float(x), 5) for x in v] for k, v in markers.items()}
+        return float(stamp), caps, {int(k): [round(float(x), 5) for x in v] for k, v in markers.items()}
 
     # --- state -------------------------------------------------------------------------------
     def caps(self) -> np.ndarray:
@@ -165,8 +167,9 @@ class HardwareRobot(CapFrame):
             raise RuntimeError(
                 f"no complete MoCap frame within {FIRST_FRAME_TIMEOUT} s; check mocap.markers and the stream"
             )
-        self._caps, self._vel, self._moved = got[0], np.zeros((self.n_caps, 3)), False
-        self._start = self._last_tick = self.clock()
+        self._stamp, self._caps = got[0], got[1]
+        self._vel, self._moved = np.zeros((self.n_caps, 3)), False
+        self._start = self.clock()
         self._next_tick = self._start + self.control_dt
 
     def step(self, lengths: np.ndarray) -> None:
@@ -199,15 +202,14 @@ class HardwareRobot(CapFrame):
         got = self._read_caps()
         markers: dict[int, list[float]] = {}
         if got is not None:
-            caps, markers = got
-            step_dt = max(tick - self._last_tick, 1e-3)
-            fresh = (caps - self._caps) / step_dt
-            if self._moved:
-                self._vel = VELOCITY_SMOOTHING * self._vel + (1 - VELOCITY_SMOOTHING) * fresh
-            else:  # the first difference of an episode: nothing to smooth with (zero would halve it)
-                self._vel, self._moved = fresh, True
-            self._caps = caps
-        self._last_tick = tick
+            stamp, caps, markers = got
+            if stamp > self._stamp:  # a new frame: velocity over the frames' own time apart
+                fresh = (caps - self._caps) / (stamp - self._stamp)
+                if self._moved:
+                    self._vel = VELOCITY_SMOOTHING * self._vel + (1 - VELOCITY_SMOOTHING) * fresh
+                else:  # the first difference of an episode: nothing to smooth with (zero would halve it)
+                    self._vel, self._moved = fresh, True
+                self._stamp, self._caps = stamp, caps
         self._log(tick, lengths, sent, markers, late, None)
 
     def _log(
