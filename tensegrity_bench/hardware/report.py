@@ -4,6 +4,8 @@ and what in the trial's step log explains a gap.
 The simulated side runs the hardware trial's policy and task in ``TensegrityEnv`` for the same
 number of control steps from random resting poses; both sides report forward speed, yaw rate and
 CoM drift, and the figure overlays the CoM paths, each rotated into its start frame (x forward).
+A trial is one episode from one start: the report first says whether it lies inside the range of
+the simulated episodes (from random starts) at all.
 
 With the step log (``tbench hw eval`` writes it beside the results) the report measures what the
 simulation does not have: commands the safety filter held back (clamp and slew limit: the share of
@@ -115,11 +117,17 @@ def read_log(path: Path, dt: float, n_caps: int) -> dict[str, Any]:
     }
 
 
-def explain(log: dict[str, Any] | None, numbers: dict[str, dict[str, float]], dt: float) -> list[str]:
+def explain(log: dict[str, Any] | None, numbers: dict[str, dict[str, Any]], dt: float) -> list[str]:
     """Plain sentences attributing the sim/real gap to what the log and the filtered simulation show."""
+    low, high = numbers["simulation_range"]["com_drift_m"]
+    drift = numbers["hardware"]["com_drift_m"]
+    where = "inside" if low <= drift <= high else "outside"
+    lines = [
+        f"the trial's CoM drift {drift:.2f} m is {where} the simulated episodes' range [{low:.2f}, {high:.2f}] m"
+        + (": one trial from one start, within what simulation does from random starts" if where == "inside" else "")
+    ]
     if log is None:
-        return ["no step log: run `tbench hw report --log PATH` with the trial's log to attribute the gap"]
-    lines = []
+        return [*lines, "no step log: run `tbench hw report --log PATH` with the trial's log to attribute the gap"]
     if log["limited_share"] > 0.2:
         lines.append(
             f"the safety filter held back the commands on {100 * log['limited_share']:.0f} % of steps "
@@ -148,7 +156,9 @@ def explain(log: dict[str, Any] | None, numbers: dict[str, dict[str, float]], dt
         )
     if log["fault"]:
         lines.append(f"the trial ended on a fault: {log['fault']}")
-    return lines or ["the log shows no filtering, dropped frames or latency that would explain a gap"]
+    if len(lines) == 1:
+        lines.append("the log shows no filtering, dropped frames or latency that would explain a gap")
+    return lines
 
 
 def report(
@@ -189,6 +199,7 @@ def report(
     sim = simulate(policy, env, steps, episodes, on_episode=progress("unfiltered"))
     env.close()
     numbers["simulation"] = {k: float(np.mean([s[k] for s in sim])) for k in FIGURES}
+    numbers["simulation_range"] = {k: (float(min(s[k] for s in sim)), float(max(s[k] for s in sim))) for k in FIGURES}
     if config is not None:
         filtered_env = TensegrityEnv(**kwargs, perturbations=[SafetyFilter(config, dt)])
         filtered = simulate(policy, filtered_env, steps, episodes, on_episode=progress("filtered"))
