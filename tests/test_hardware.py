@@ -473,6 +473,9 @@ def test_hw_report_attributes_a_standstill_to_the_slew_limit(tmp_path: Path, mon
     assert log["steps"] == 100 and log["limited_share"] > 0.2 and log["fault"] is None
     assert run_cli(["hw", "report", str(out), "--log", str(tmp_path / "nope.jsonl")], monkeypatch) == 2
     assert "--log" in capsys.readouterr().err
+    before = figure.read_bytes()
+    assert run_cli(report, monkeypatch) == 2  # the figure is there: never replaced silently
+    assert "figures are never replaced silently" in capsys.readouterr().err and figure.read_bytes() == before
 
 
 def test_a_tripped_watchdog_refuses_the_next_reset() -> None:

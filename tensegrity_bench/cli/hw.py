@@ -126,8 +126,9 @@ def hw_sim_robot_cmd(
 @app.command("report")
 def hw_report_cmd(
     results: Annotated[Path, typer.Argument(help="A results JSON from `tbench hw eval`.")],
-    out: Annotated[Path, typer.Option(help="Figure (PNG).")] = Path("results/figures/sim_vs_real.png"),
+    out: Annotated[Path, typer.Option(help="Figure (PNG).")] = Path("runs/figures/sim_vs_real.png"),
     episodes: Annotated[int, typer.Option(help="Simulated episodes to compare with.")] = 5,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing figure.")] = False,
     log: Annotated[
         Path | None, typer.Option(help="The trial's step log (default: <results>.log.jsonl beside it, if there).")
     ] = None,
@@ -154,6 +155,7 @@ def hw_report_cmd(
     elif log is not None and not log.is_file():
         raise UserError(f"--log {log} does not exist")
     robot = _config(config) if config is not None else None
+    check_new_file(out, overwrite, "figures")
     check_writable_dir(out.parent, "--out")
     try:
         numbers = report(data, out, episodes, log, robot, on_progress=lambda line: typer.echo(line, err=True))
