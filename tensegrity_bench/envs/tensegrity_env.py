@@ -51,7 +51,7 @@ from tensegrity_bench.envs.observation import (  # noqa: F401  (their old import
     observation_space,
 )
 from tensegrity_bench.envs.robot import Robot
-from tensegrity_bench.envs.task_env import BLOW_UP_SPEED, TaskEnv, resolve_version  # noqa: F401
+from tensegrity_bench.envs.task_env import BLOW_UP_SPEED, TaskEnv, resolve_version  # noqa: F401  (BLOW_UP_SPEED: its old path)
 from tensegrity_bench.envs.versions import (  # noqa: F401  (their old import path)
     ENV_VERSIONS,
     EPISODE_STEPS,
