@@ -219,7 +219,7 @@ def _summary(run: Path, policy: Path) -> None:
         table.add_row(f"return, last {len(recent)} episodes", f"{sum(recent) / len(recent):.2f}")
     if evals:
         table.add_row("last deterministic eval return", f"{float(evals[-1]['eval_return']):.2f}")
-    for path in (policy, policy.with_suffix(".onnx")):
+    for label, path in (("policy file (TorchScript)", policy), ("policy file (ONNX)", policy.with_suffix(".onnx"))):
         if path.is_file():
-            table.add_row("policy file", str(path))
+            table.add_row(label, str(path))
     Console().print(table)
