@@ -187,6 +187,11 @@ class Policy:
                 )
         return actions
 
+    def act_one(self, obs: Any) -> np.ndarray:
+        """The action [A] for one observation (flat [D] or a graph dict of per-observation arrays)."""
+        batch = {k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else obs[None]
+        return self.act(batch)[0]
+
 
 def save_policy(
     module: torch.nn.Module | torch.jit.ScriptModule,

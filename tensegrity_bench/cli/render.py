@@ -105,8 +105,7 @@ def rollout(
     steps = round(seconds / robot.control_dt)
     for k in range(steps):
         if player is not None:
-            batch = {key: v[None] for key, v in obs.items()} if isinstance(obs, dict) else obs[None]
-            action = player.act(batch)[0]
+            action = player.act_one(obs)
         else:
             action = env.action_space.sample() if policy == "random" else nominal
         obs, _, terminated, truncated, _ = env.step(action)

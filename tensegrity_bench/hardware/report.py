@@ -81,8 +81,7 @@ def simulate(
         obs, info = env.reset(seed=seed + k)
         yaw0, path = info["yaw"], [info["com_xy"]]
         for _ in range(steps):
-            batch = {n: v[None] for n, v in obs.items()} if isinstance(obs, dict) else obs[None]
-            obs, _, terminated, _, info = env.step(policy.act(batch)[0])
+            obs, _, terminated, _, info = env.step(policy.act_one(obs))
             path.append(info["com_xy"])
             if terminated:
                 break

@@ -14,7 +14,6 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
 
 import can
 import numpy as np
@@ -59,11 +58,6 @@ def stop_on_signals(stop: threading.Event) -> Iterator[None]:
     finally:
         for s, handler in old.items():
             signal.signal(s, handler)
-
-
-def _batch(obs: Any) -> Any:
-    """One observation as a batch of one (flat array or graph dict)."""
-    return {k: v[None] for k, v in obs.items()} if isinstance(obs, dict) else obs[None]
 
 
 def hw_eval(
@@ -113,7 +107,7 @@ def hw_eval(
     motors = MotorBus(config, bus, actuators, dry_run=dry_run)
     env = HardwareEnv(config, motors, mocap, task=task, obs_mode=policy.meta.obs_mode, log=log)
     policy.bind(env)
-    policy.act(_batch(zero_observation(env.observation_space)))  # TorchScript's slow first call: not in the loop
+    policy.act_one(zero_observation(env.observation_space))  # TorchScript's slow first call: not in the loop
     if twin_obj is not None:
         twin_obj.start()
     path, failure, stopped, steps = [], None, None, 0
@@ -127,7 +121,7 @@ def hw_eval(
                 if stop.is_set():
                     failure = "stopped by signal"
                     break
-                obs, _, terminated, _, info = env.step(policy.act(_batch(obs))[0])
+                obs, _, terminated, _, info = env.step(policy.act_one(obs))
                 path.append(info["com_xy"])
                 steps += 1
                 if terminated:  # a fault, or the task's own stop (v1: success, standing still)
