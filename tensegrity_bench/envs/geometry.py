@@ -25,10 +25,17 @@ class CapFrame:
         self._frame[0] = 1.0 / (2 * bars)
         self._frame[1, 1::2], self._frame[1, 0::2] = 1.0 / bars, -1.0 / bars
 
+    heading_sign: float  # +1: v0's heading; -1: the authors' (v1), v0's + pi; set by the robot
+
     def centroid_and_lateral(self, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Centroid of the end caps and the (unnormalised) lateral axis, left to right polygon."""
         frame = self._frame @ caps
         return frame[0], frame[1]
+
+    def yaw(self, caps: np.ndarray) -> float:
+        """Heading of the forward direction, rad in (-pi, pi]: lateral axis x up (v0), or its opposite (v1)."""
+        _, lateral = self.centroid_and_lateral(caps)
+        return heading(lateral, self.heading_sign)
 
 
 def member_ends(graph: dict[str, Any]) -> np.ndarray:

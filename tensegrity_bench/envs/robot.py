@@ -29,7 +29,7 @@ from typing import Any, ClassVar, Protocol
 import numpy as np
 
 from tensegrity_bench._mujoco import mujoco
-from tensegrity_bench.envs.geometry import ActionMap, CapFrame, heading
+from tensegrity_bench.envs.geometry import ActionMap, CapFrame
 from tensegrity_bench.generator.cache import LoadedMorphology
 from tensegrity_bench.generator.pose import yaw_matrix
 
@@ -89,6 +89,27 @@ class TorqueSpeedLimit:
 def _compiled(xml: str) -> mujoco.MjModel:
     """Compile each MJCF once per process (10 ms); robots take copies (0.3 ms)."""
     return mujoco.MjModel.from_xml_string(xml)
+
+
+def _options(opt: mujoco.MjOption) -> dict[str, Any]:
+    """Every array and number field of a model's options, copied."""
+    values: dict[str, Any] = {}
+    for name in dir(opt):
+        value = None if name.startswith("_") else getattr(opt, name)
+        if isinstance(value, np.ndarray):
+            values[name] = value.copy()
+        elif isinstance(value, (int, float)):
+            values[name] = value
+    return values
+
+
+def _set_options(opt: mujoco.MjOption, values: dict[str, Any]) -> None:
+    """Write :func:`_options` values back into a model's options."""
+    for name, value in values.items():
+        if isinstance(value, np.ndarray):
+            getattr(opt, name)[...] = value
+        else:
+            setattr(opt, name, value)
 
 
 class RobotObserver(Protocol):
@@ -159,7 +180,7 @@ class Robot(CapFrame):
             live = None if name.startswith("_") else getattr(self.model, name)
             if isinstance(live, np.ndarray) and live.size and live.flags.writeable:
                 self._model_fields.append((live, getattr(pristine, name)))
-        self._pristine_opt = pristine.opt
+        self._pristine_options = _options(pristine.opt)
         self.heading_sign = heading_sign  # +1: v0's heading; -1: the authors' (v1), v0's + pi
         self._speed_limit = TorqueSpeedLimit.of(self.model)
         self._warnings = self.data.warning.number  # live view of MuJoCo's warning counters
@@ -187,11 +208,6 @@ class Robot(CapFrame):
     def com_xy(self) -> np.ndarray:
         """Centre of mass projected on the ground plane, m."""
         return self.data.subtree_com[0, :2].copy()
-
-    def yaw(self, caps: np.ndarray | None = None) -> float:
-        """Heading of the forward direction, rad in (-pi, pi]: lateral axis x up (v0), or its opposite (v1)."""
-        _, lat = self.centroid_and_lateral(self.caps() if caps is None else caps)
-        return heading(lat, self.heading_sign)
 
     def speeds(self) -> np.ndarray:
         """Joint velocities (m/s and rad/s): what a task's stop-termination reads (a live view)."""
@@ -283,13 +299,7 @@ class Robot(CapFrame):
             for k, (live, pristine) in enumerate(self._model_fields)
             if not np.array_equal(live, pristine)
         }
-        opt = {n: getattr(self.model.opt, n) for n in dir(self._pristine_opt) if not n.startswith("_")}
-        opt = {
-            n: v.copy() if isinstance(v, np.ndarray) else v
-            for n, v in opt.items()
-            if isinstance(v, (np.ndarray, int, float))
-        }
-        return {"physics": state, "model": edited, "opt": opt}
+        return {"physics": state, "model": edited, "opt": _options(self.model.opt)}
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Put the robot back in a :meth:`get_state` (of a robot of the same model), derived quantities included.
@@ -299,11 +309,7 @@ class Robot(CapFrame):
         self.restore_model()
         for k, value in state["model"].items():
             self._model_fields[k][0][...] = value
-        for name, value in state["opt"].items():
-            if isinstance(value, np.ndarray):
-                getattr(self.model.opt, name)[...] = value
-            else:
-                setattr(self.model.opt, name, value)
+        _set_options(self.model.opt, state["opt"])
         mujoco.mj_setState(self.model, self.data, state["physics"], STATE)
         mujoco.mj_step1(self.model, self.data)  # every control step ends with it (see module docstring)
 
@@ -312,15 +318,7 @@ class Robot(CapFrame):
         """Undo every model edit since the robot was built: every array field and every option."""
         for live, pristine in self._model_fields:
             live[...] = pristine
-        opt, ref = self.model.opt, self._pristine_opt
-        for name in dir(ref):
-            if name.startswith("_"):
-                continue
-            value = getattr(ref, name)
-            if isinstance(value, np.ndarray):
-                getattr(opt, name)[...] = value
-            elif isinstance(value, (int, float)):
-                setattr(opt, name, value)
+        _set_options(self.model.opt, self._pristine_options)
 
     def reset(self, rng: np.random.Generator, settle_steps: int, settle_lengths: np.ndarray | None = None) -> None:
         """A random settled resting face at a random heading, CoM over the origin, at rest.

@@ -54,6 +54,10 @@ class RobotInterface(Protocol):
         """Centroid of ``caps`` and the (unnormalised) lateral axis, left to right polygon."""
         ...
 
+    def yaw(self, caps: np.ndarray) -> float:
+        """Heading of the forward direction of ``caps``, rad in (-pi, pi] (the robot's heading sign)."""
+        ...
+
     def com_xy(self) -> np.ndarray:
         """Centre of mass on the ground plane (a fresh array)."""
         ...
@@ -196,8 +200,7 @@ class TaskEnv(gym.Env[Any, np.ndarray]):
         self.robot.reset(self.np_random, self.env_version.reset_steps, self._actuate(hold))
         self._t = 0.0
         caps = self.robot.caps()
-        _, lateral = self.robot.centroid_and_lateral(caps)
-        self._yaw = heading(lateral, self.robot.heading_sign)
+        self._yaw = self.robot.yaw(caps)
         self._com = self.robot.com_xy()
         self.task.reset(self.np_random, self._com, self._yaw, options or {})
         info = {"com_xy": self._com.copy(), "start_xy": self.task.start_xy.copy(), "yaw": self._yaw, **self.task.info()}
