@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from tensegrity_bench.envs.tasks import TASK_DIM, Tracking, Turning, task_tag
+from tensegrity_bench.envs.tasks import TASK_DIM, task_tag
 from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
 from tensegrity_bench.evaluation import metrics, trajectory
 from tensegrity_bench.evaluation.suites import Cell
@@ -151,12 +151,10 @@ class Episode:
             values["waypoints_reached"] = self.next_waypoint / len(self.waypoints)
             values["path_deviation"] = trajectory.path_deviation(path, reference)
             values["duration_s"] = seconds
-        elif isinstance(self.env.task, Tracking):  # a user task subclassing a primitive gets its metrics
-            assert self.target is not None
-            values.update(metrics.tracking_metrics(path, self.start, self.target))
-        elif isinstance(self.env.task, Turning):
-            sign = self.env.task.direction
-            values.update(metrics.turning_metrics(self.yaw0, self.yaw, self.start, path[-1], seconds, sign))
+        else:
+            values.update(
+                metrics.primitive_metrics(self.env.task, path, self.start, self.target, self.yaw0, self.yaw, seconds)
+            )
         out = {"seed": self.seed, "steps": self.steps, "flags": self.flags, "metrics": values}
         if self.waypoints is not None:  # the trajectory figure draws these, in the start frame
             c, s = np.cos(-self.yaw0), np.sin(-self.yaw0)

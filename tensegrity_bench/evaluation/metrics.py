@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from scipy import stats
@@ -60,6 +61,29 @@ def turning_metrics(
         "yaw_rate_deg_s": sign * math.degrees(yaw1 - yaw0) / seconds,
         "com_drift": float(np.linalg.norm(end - start)),
     }
+
+
+def primitive_metrics(
+    task: Any,
+    path: np.ndarray,
+    start: np.ndarray,
+    target: np.ndarray | None,
+    yaw0: float,
+    yaw1: float,
+    seconds: float,
+) -> dict[str, float]:
+    """One episode's metrics by its primitive: a Tracking task's (toward ``target``) or a Turning task's
+    (in its direction); any other task has none beyond its return. A user task subclassing a primitive
+    gets that primitive's metrics."""
+    from tensegrity_bench.envs.tasks import Tracking, Turning
+
+    if isinstance(task, Tracking):
+        if target is None:
+            raise ValueError("a tracking episode's metrics need its target")
+        return tracking_metrics(path, start, target)
+    if isinstance(task, Turning):
+        return turning_metrics(yaw0, yaw1, start, path[-1], seconds, task.direction)
+    return {}
 
 
 def aggregate(values: dict[str, Sequence[float]], seed: int) -> dict[str, dict[str, float]]:

@@ -20,7 +20,6 @@ import numpy as np
 
 from tensegrity_bench import __version__
 from tensegrity_bench.envs.observation import zero_observation
-from tensegrity_bench.envs.tasks import Tracking, Turning
 from tensegrity_bench.evaluation import metrics
 from tensegrity_bench.evaluation.results import CellResult, PolicyRecord, Results, Summary
 from tensegrity_bench.evaluation.suites import get_suite
@@ -169,12 +168,7 @@ def _results(
 ) -> Results:
     # As in simulation, a task's own stop ends the motion, not the scoring window.
     seconds = max(window, 1) * env.robot.control_dt
-    if isinstance(env.task, Tracking) and target is not None:
-        values = metrics.tracking_metrics(path, start, target)
-    elif isinstance(env.task, Turning):
-        values = metrics.turning_metrics(yaw0, yaw1, start, path[-1], seconds, env.task.direction)
-    else:
-        values = {}
+    values = metrics.primitive_metrics(env.task, path, start, target, yaw0, yaw1, seconds)
     values["speed_m_s"] = float(np.linalg.norm(path[-1] - path[0]) / seconds)
     late = np.asarray(env.robot.timing) * 1000 if env.robot.timing else np.zeros(1)
     summaries = {k: Summary(float(v), float(v), float(v)) for k, v in values.items()}
