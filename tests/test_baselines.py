@@ -277,7 +277,15 @@ def test_resume_refuses_corrupt_configs_and_checkpoints(monkeypatch, capsys, tmp
     config = json.loads((run / "config.json").read_text())
     (run / "config.json").write_text(json.dumps({**config, "steps": "lots"}))
     assert run_cli(["train", "--resume", str(run)], monkeypatch) == 2
-    assert "config.json steps must be int, got 'lots'" in capsys.readouterr().err
+    assert "config.json steps must be a valid integer, got 'lots'" in capsys.readouterr().err
+    for key, value, message in [
+        ("gamma", 1.5, "gamma must be less than or equal to 1, got 1.5"),
+        ("seed", True, "seed must be a valid integer, got True"),
+        ("task_kwargs", [], "task_kwargs must be a valid dictionary, got []"),
+    ]:
+        (run / "config.json").write_text(json.dumps({**config, key: value}))
+        assert run_cli(["train", "--resume", str(run)], monkeypatch) == 2
+        assert message in capsys.readouterr().err
     (run / "config.json").write_text(json.dumps(config))
     (run / "checkpoint" / "state.pt").write_bytes(b"truncated")
     assert run_cli(["train", "--resume", str(run), "--steps", "600"], monkeypatch) == 2

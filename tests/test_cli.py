@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import sys
 from pathlib import Path
 
 import pytest
 
 from tensegrity_bench.cli import app, main
-from tensegrity_bench.generator.spec import SpecError, load_spec, parse_overrides
+from tensegrity_bench.generator.spec import SpecError, load_spec, parse_overrides, spec_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -41,8 +42,8 @@ def test_generate_writes_three_files_and_is_byte_identical(tmp_path: Path, monke
         (["--bars", "0"], "--bars must be a whole number from 3 to 12"),
         (["--bars", "abc"], "--bars must be a whole number from 3 to 12"),
         (["--bars", "13"], "--bars must be a whole number from 3 to 12"),
-        (["--set", "passive_stiffness=-5"], "passive_stiffness must be > 0"),
-        (["--set", "prestress=abc"], "prestress must be a number"),
+        (["--set", "passive_stiffness=-5"], "passive_stiffness must be greater than 0, got -5"),
+        (["--set", "prestress=abc"], "prestress must be a valid number, got 'abc'"),
         (["--set", "colour=red"], "unknown spec key 'colour'"),
         (["--set", "prestress"], "--set takes KEY=VALUE"),
         (["--family", "nope"], "unknown morphology family 'nope'"),
@@ -95,8 +96,36 @@ def test_spec_overrides_and_precedence() -> None:
     assert parse_overrides(["a=1", " b = 2 "]) == {"a": "1", "b": "2"}
     with pytest.raises(SpecError, match="active_length_min must be < active_length_max"):
         load_spec(overrides={"active_length_min": 0.9})
-    with pytest.raises(SpecError, match="bars must be a whole number"):
+    with pytest.raises(SpecError, match=r"bars must be a valid integer, got 2\.5"):
         load_spec(overrides={"bars": 2.5})
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"rod_mass": True}, "rod_mass must be a valid number, got True"),  # a TOML bool is no number
+        ({"bars": "true"}, "bars must be a valid integer, got True"),
+        ({"prestress": "inf"}, "prestress must be a finite number, got inf"),
+        ({"substeps": "2.0"}, "substeps must be a valid integer, got 2.0"),
+        ({"friction": "0.8,0.01"}, "friction[2] is missing"),
+        ({"friction": "0.8,-1,0"}, "friction[1] must be greater than or equal to 0, got -1"),
+        ({"servo_gain": "0"}, "servo_gain must be greater than 0, got 0"),
+    ],
+)
+def test_a_bad_spec_value_is_one_line_naming_the_field(overrides: dict[str, str], message: str) -> None:
+    with pytest.raises(SpecError) as err:
+        load_spec(overrides=overrides)
+    assert str(err.value) == message
+
+
+def test_a_graph_spec_and_a_replaced_spec_are_checked_like_the_toml() -> None:
+    spec = load_spec()
+    raw = dataclasses.asdict(spec)
+    with pytest.raises(SpecError, match=r"^g\.json: its spec prestress must be a valid number, got '1'$"):
+        spec_from_dict({**raw, "prestress": "1"}, "g.json")  # JSON keeps types: no text for numbers
+    assert spec_from_dict({**raw, "friction": list(spec.friction)}, "g.json") == spec
+    with pytest.raises(SpecError, match=r"^timestep must be greater than 0, got -0\.001$"):
+        spec.replace(timestep=-0.001)
 
 
 def test_help_on_every_command(monkeypatch: pytest.MonkeyPatch, capsys) -> None:

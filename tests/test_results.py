@@ -49,9 +49,9 @@ def test_non_finite_summaries_are_null_in_the_file_and_nan_in_floats(tmp_path: P
 @pytest.mark.parametrize(
     ("edit", "needle"),
     [
-        (lambda d: d.pop("suite"), "suite: Field required"),
-        (lambda d: d["cells"][0].pop("metrics"), "cells.0.metrics: Field required"),
-        (lambda d: d["cells"][0]["metrics"]["return"].update(mean="high"), "cells.0.metrics.return.mean"),
+        (lambda d: d.pop("suite"), "suite is missing"),
+        (lambda d: d["cells"][0].pop("metrics"), "cells[0].metrics is missing"),
+        (lambda d: d["cells"][0]["metrics"]["return"].update(mean="high"), "return.mean must be a valid"),
         (lambda d: d["policy"].update(sha256=None), "policy.sha256"),
         (lambda d: d.update(cells={}), "no cells"),
     ],

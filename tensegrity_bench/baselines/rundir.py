@@ -10,14 +10,23 @@ Layout of ``DIR``:
 from __future__ import annotations
 
 import csv
-import dataclasses
 import json
 import shutil
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt, ValidationError
 
 from tensegrity_bench.atomic import atomic_path
+from tensegrity_bench.generator.spec import MAX_BARS, MIN_BARS
+from tensegrity_bench.validation import problem, strict_dataclass
+
+# Field types of the training configs: config.json is read back through them (config_from_json).
+Bars = Annotated[int, Field(ge=MIN_BARS, le=MAX_BARS)]
+Layers = Annotated[int, Field(ge=1, le=3)]
+Fraction = Annotated[float, Field(ge=0, le=1)]
+__all__ = ["Bars", "Fraction", "Layers", "NonNegativeFloat", "NonNegativeInt", "PositiveFloat", "PositiveInt"]
 
 CURVE_FIELDS = (
     "step",
@@ -68,23 +77,14 @@ def read_config(run: Path) -> dict[str, Any]:
 
 
 def config_from_json(run: Path, raw: dict[str, Any], cls: Any) -> Any:
-    """The ``cls`` config that config.json holds, each value checked against the field's default type.
+    """The ``cls`` config that config.json holds, every value checked against its field's type and range.
 
     Keys the config class does not know (written by other versions) are ignored.
     """
-    values = {}
-    for f in dataclasses.fields(cls):
-        if f.name not in raw:
-            continue
-        value = raw[f.name]
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc,operator]
-        expected: tuple[type, ...] = (int, float) if isinstance(default, float) else (type(default),)
-        if default is None or (isinstance(value, expected) and not (isinstance(value, bool) and expected != (bool,))):
-            values[f.name] = value
-        else:
-            kind = " or ".join(t.__name__ for t in expected)
-            raise RunDirError(f"--resume {run}: config.json {f.name} must be {kind}, got {value!r}")
-    return cls(**values)
+    try:
+        return strict_dataclass(cls, raw)
+    except ValidationError as err:
+        raise RunDirError(f"--resume {run}: config.json {problem(err)}") from None
 
 
 def checkpoint_step(run: Path) -> int:

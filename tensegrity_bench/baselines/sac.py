@@ -24,6 +24,15 @@ from tensegrity_bench.baselines import rundir
 from tensegrity_bench.baselines.graph_batch import GraphFeaturizer
 from tensegrity_bench.baselines.networks import GraphActor, GraphPlan, MLPActor, TwinCritic
 from tensegrity_bench.baselines.replay import ReplayBuffer
+from tensegrity_bench.baselines.rundir import (
+    Bars,
+    Fraction,
+    Layers,
+    NonNegativeFloat,
+    NonNegativeInt,
+    PositiveFloat,
+    PositiveInt,
+)
 from tensegrity_bench.envs import make
 from tensegrity_bench.policy import PolicyMeta, save_policy
 
@@ -36,25 +45,25 @@ class SACConfig:
 
     algo: str = "g-sac"  # "g-sac" (graph actor) or "m-sac" (MLP actor)
     task: str = "tracking"  # tracking, turn-ccw, turn-cw
-    version: int = 1  # task version, env tbench/<Task>-v<version> (config.json files before v1 lack it: 0)
+    version: NonNegativeInt = 1  # task version, env tbench/<Task>-v<version> (config.json files before v1 lack it: 0)
     task_kwargs: dict[str, Any] = field(default_factory=dict)  # the task's keywords (v1: alive=False, weights)
     morphology: str | None = None  # an MJCF file (graph JSON beside it) to train on instead of the family's
-    bars: int = 3  # morphology trained on
-    steps: int = 100_000  # env steps in total
-    seed: int = 0  # seeds torch, numpy and every episode
-    layers: int = 2  # G-SAC message-passing layers (1, 2 or 3)
-    hidden: int = 128  # d_h of every network (paper Table II)
-    lr: float = 3e-4  # all optimizers (paper Table I)
-    gamma: float = 0.99  # discount
-    tau: float = 0.005  # target-critic Polyak rate
-    batch_size: int = 128
-    buffer_size: int = 1_000_000
-    warmup: int = 256  # uniform random actions before the first update
-    updates_per_step: int = 1
-    eval_every: int = 10_000  # env steps between deterministic evaluation episodes
-    checkpoint_minutes: float = 5.0  # wall-clock minutes between checkpoints
-    snapshot_every: int = 0  # env steps between policy snapshots (snapshots/policy-STEP.pt); 0: none
-    threads: int = 2  # torch threads
+    bars: Bars = 3  # morphology trained on
+    steps: PositiveInt = 100_000  # env steps in total
+    seed: NonNegativeInt = 0  # seeds torch, numpy and every episode
+    layers: Layers = 2  # G-SAC message-passing layers (1, 2 or 3)
+    hidden: PositiveInt = 128  # d_h of every network (paper Table II)
+    lr: PositiveFloat = 3e-4  # all optimizers (paper Table I)
+    gamma: Fraction = 0.99  # discount
+    tau: Fraction = 0.005  # target-critic Polyak rate
+    batch_size: PositiveInt = 128
+    buffer_size: PositiveInt = 1_000_000
+    warmup: NonNegativeInt = 256  # uniform random actions before the first update
+    updates_per_step: PositiveInt = 1
+    eval_every: NonNegativeInt = 10_000  # env steps between deterministic evaluation episodes
+    checkpoint_minutes: NonNegativeFloat = 5.0  # wall-clock minutes between checkpoints
+    snapshot_every: NonNegativeInt = 0  # env steps between policy snapshots (snapshots/policy-STEP.pt); 0: none
+    threads: PositiveInt = 2  # torch threads
     tbench_version: str = field(default=__version__)
 
 

@@ -27,6 +27,14 @@ import torch
 
 from tensegrity_bench import __version__
 from tensegrity_bench.baselines import rundir
+from tensegrity_bench.baselines.rundir import (
+    Bars,
+    Fraction,
+    NonNegativeFloat,
+    NonNegativeInt,
+    PositiveFloat,
+    PositiveInt,
+)
 from tensegrity_bench.baselines.sac import _episode_seed
 from tensegrity_bench.envs import make
 from tensegrity_bench.policy import Policy, export_sb3
@@ -38,24 +46,24 @@ class SB3Config:
 
     algo: str = "ppo"  # "ppo" or "td3"
     task: str = "tracking"
-    version: int = 1  # task version, env tbench/<Task>-v<version> (config.json files before v1 lack it: 0)
+    version: NonNegativeInt = 1  # task version, env tbench/<Task>-v<version> (config.json files before v1 lack it: 0)
     task_kwargs: dict[str, Any] = field(default_factory=dict)  # the task's keywords (v1: alive=False, weights)
     morphology: str | None = None  # an MJCF file (graph JSON beside it) to train on instead of the family's
-    bars: int = 3
-    steps: int = 100_000
-    seed: int = 0
-    hidden: int = 128
-    lr: float = 3e-4
-    gamma: float = 0.99
-    batch_size: int = 128
-    buffer_size: int = 1_000_000  # TD3
-    warmup: int = 256  # TD3 learning_starts
-    tau: float = 0.005  # TD3
-    n_steps: int = 2048  # PPO rollout length (SB3 default)
-    eval_every: int = 10_000
-    checkpoint_minutes: float = 5.0
-    snapshot_every: int = 0  # env steps between policy snapshots (snapshots/policy-STEP.pt); 0: none
-    threads: int = 2
+    bars: Bars = 3
+    steps: PositiveInt = 100_000
+    seed: NonNegativeInt = 0
+    hidden: PositiveInt = 128
+    lr: PositiveFloat = 3e-4
+    gamma: Fraction = 0.99
+    batch_size: PositiveInt = 128
+    buffer_size: PositiveInt = 1_000_000  # TD3
+    warmup: NonNegativeInt = 256  # TD3 learning_starts
+    tau: Fraction = 0.005  # TD3
+    n_steps: PositiveInt = 2048  # PPO rollout length (SB3 default)
+    eval_every: NonNegativeInt = 10_000
+    checkpoint_minutes: NonNegativeFloat = 5.0
+    snapshot_every: NonNegativeInt = 0  # env steps between policy snapshots (snapshots/policy-STEP.pt); 0: none
+    threads: PositiveInt = 2
     tbench_version: str = field(default=__version__)
 
 

@@ -22,6 +22,7 @@ from typing import Any
 from pydantic import TypeAdapter, ValidationError
 
 from tensegrity_bench.atomic import atomic_path
+from tensegrity_bench.validation import problem
 
 RESULTS_FORMAT = 1  # bump when the JSON layout changes
 
@@ -193,9 +194,7 @@ class Results:
         try:
             return _ADAPTER.validate_python(data)
         except ValidationError as err:
-            first = err.errors()[0]
-            where = ".".join(str(p) for p in first["loc"])
-            raise ResultsError(f"{source} is not a valid results file: {where}: {first['msg']}") from None
+            raise ResultsError(f"{source} is not a valid results file: {problem(err)}") from None
 
 
 _ADAPTER = TypeAdapter(Results)

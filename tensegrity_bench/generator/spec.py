@@ -2,17 +2,22 @@
 
 Every physical parameter of a generated robot lives in one TOML file (the paper's family). A
 :class:`PrismSpec` is that file's ``[prism]`` table, checked field by field, with per-call overrides
-(``tbench generate --set prestress=150``) applied on top.
+(``tbench generate --set prestress=150``) applied on top. The field types and ranges are pydantic's
+(strict: a TOML ``true`` is not 1, a string is not a number); the relations between fields are
+checked after them. Every problem is a :class:`SpecError` with one line naming the field.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+from pydantic import BeforeValidator, ConfigDict, Field, ValidationError
+from pydantic.dataclasses import dataclass
+
+from tensegrity_bench.validation import problem
 
 MIN_BARS = 3  # a 2-bar "prism" has no polygon faces
 MAX_BARS = 12  # the issue's range; larger N gives rings shorter than the command range
@@ -23,6 +28,15 @@ class SpecError(ValueError):
     """A spec value is missing, of the wrong type or outside its allowed range (one-line message)."""
 
 
+def _as_tuple(value: Any) -> Any:
+    return tuple(value) if isinstance(value, list) else value  # TOML and JSON give arrays as lists
+
+
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+Friction = Annotated[tuple[NonNegative, NonNegative, NonNegative], BeforeValidator(_as_tuple)]
+
+
 def family_dir() -> Path:
     """The folder holding the family TOML files: packaged copy first, else the source checkout."""
     packaged = Path(__file__).resolve().parent.parent / "_families"
@@ -31,36 +45,36 @@ def family_dir() -> Path:
     return Path(__file__).resolve().parents[2] / "generators"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, config=ConfigDict(strict=True, allow_inf_nan=False))
 class PrismSpec:
     """All parameters of one N-bar prism robot; see ``generators/prism.toml`` for units and sources."""
 
-    bars: int
-    rod_length: float
-    rod_radius: float
-    rod_mass: float
-    cap_radius: float
-    cap_mass: float
-    motor_mass: float
-    motor_inset: float
-    lateral_width: float
-    prestress: float
-    passive_stiffness: float
-    passive_damping: float
-    active_length_min: float
-    active_length_max: float
-    servo_gain: float
-    servo_damping: float
-    servo_force_max: float
-    servo_filter_tau: float
-    motor_noload_speed: float
-    motor_force_floor: float
-    cable_site_offset: float
-    cable_site_inset: float
-    friction: tuple[float, float, float]
-    timestep: float
-    substeps: int
-    settle_time: float
+    bars: Annotated[int, Field(ge=MIN_BARS, le=MAX_BARS)]
+    rod_length: Positive
+    rod_radius: Positive
+    rod_mass: NonNegative
+    cap_radius: Positive
+    cap_mass: NonNegative
+    motor_mass: NonNegative
+    motor_inset: NonNegative
+    lateral_width: Positive
+    prestress: Positive
+    passive_stiffness: Positive
+    passive_damping: NonNegative
+    active_length_min: Positive
+    active_length_max: Positive
+    servo_gain: Positive
+    servo_damping: NonNegative
+    servo_force_max: Positive
+    servo_filter_tau: Positive
+    motor_noload_speed: NonNegative
+    motor_force_floor: NonNegative
+    cable_site_offset: NonNegative
+    cable_site_inset: NonNegative
+    friction: Friction
+    timestep: Positive
+    substeps: Annotated[int, Field(ge=1)]
+    settle_time: NonNegative
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -81,59 +95,15 @@ class PrismSpec:
         return self.rod_mass + 2 * self.cap_mass + 2 * self.motor_mass
 
     def replace(self, **changes: Any) -> PrismSpec:
-        """A copy with some fields changed (validated again)."""
-        return dataclasses.replace(self, **changes)
+        """A copy with some fields changed (validated again; SpecError on a bad value)."""
+        return _build({**dataclasses.asdict(self), **changes})
 
 
 _FIELDS = {f.name: f for f in dataclasses.fields(PrismSpec)}
 
-# (lower, upper, lower inclusive) for every float field that must be positive or non-negative.
-_POSITIVE = {
-    "rod_length",
-    "rod_radius",
-    "cap_radius",
-    "lateral_width",
-    "prestress",
-    "passive_stiffness",
-    "active_length_min",
-    "active_length_max",
-    "servo_gain",
-    "servo_force_max",
-    "servo_filter_tau",
-    "timestep",
-}
-_NON_NEGATIVE = {
-    "rod_mass",
-    "cap_mass",
-    "motor_mass",
-    "motor_inset",
-    "passive_damping",
-    "servo_damping",
-    "settle_time",
-    "motor_noload_speed",
-    "motor_force_floor",
-    "cable_site_offset",
-    "cable_site_inset",
-}
-
 
 def _validate(spec: PrismSpec) -> None:
-    if isinstance(spec.bars, bool) or not isinstance(spec.bars, int):
-        raise SpecError(f"bars must be a whole number from {MIN_BARS} to {MAX_BARS}, got {spec.bars!r}")
-    if not MIN_BARS <= spec.bars <= MAX_BARS:
-        raise SpecError(f"bars must be a whole number from {MIN_BARS} to {MAX_BARS}, got {spec.bars}")
-    if isinstance(spec.substeps, bool) or not isinstance(spec.substeps, int) or spec.substeps < 1:
-        raise SpecError(f"substeps must be a whole number >= 1, got {spec.substeps!r}")
-    for name in sorted(_POSITIVE | _NON_NEGATIVE):
-        value = getattr(spec, name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise SpecError(f"{name} must be a finite number, got {value!r}")
-        if name in _POSITIVE and value <= 0:
-            raise SpecError(f"{name} must be > 0, got {value}")
-        if name in _NON_NEGATIVE and value < 0:
-            raise SpecError(f"{name} must be >= 0, got {value}")
-    if len(spec.friction) != 3 or any(not (isinstance(f, (int, float)) and f >= 0) for f in spec.friction):
-        raise SpecError(f"friction must be three numbers >= 0 (sliding, torsional, rolling), got {spec.friction!r}")
+    """The relations between fields (each field's own type and range pydantic has checked)."""
     if spec.active_length_min >= spec.active_length_max:
         raise SpecError(
             f"active_length_min must be < active_length_max, got {spec.active_length_min} >= {spec.active_length_max}"
@@ -158,27 +128,27 @@ def _validate(spec: PrismSpec) -> None:
         raise SpecError(f"rod_radius must be < cap_radius = {spec.cap_radius}, got {spec.rod_radius}")
 
 
-def _coerce(name: str, raw: Any) -> Any:
-    """Turn a TOML value or a ``--set`` string into the field's type, or raise SpecError."""
-    kind = _FIELDS[name].type
+def _build(values: dict[str, Any], source: str = "") -> PrismSpec:
+    """``PrismSpec(**values)`` with pydantic's and the relations' first problem as a SpecError."""
     try:
-        if kind == "int":
-            if isinstance(raw, str):
-                return int(raw.strip())
-            if isinstance(raw, float) and raw.is_integer():
-                return int(raw)
-            return raw
-        if kind == "float":
-            return float(raw) if isinstance(raw, (str, int)) and not isinstance(raw, bool) else raw
-        if kind == "tuple[float, float, float]":
-            items = raw.split(",") if isinstance(raw, str) else list(raw)
-            return tuple(float(x) for x in items)
-    except (TypeError, ValueError):
-        pass
-    else:
+        return PrismSpec(**values)
+    except ValidationError as err:
+        raise SpecError(f"{source}{problem(err)}") from None
+
+
+def _from_text(raw: Any) -> Any:
+    """A ``--set`` string as the TOML value it spells (``"350"`` -> 350, ``"0.8,0.01,0"`` -> a list).
+
+    Anything else, and text that is no TOML value, comes back as it is (pydantic then names it).
+    """
+    if not isinstance(raw, str):
         return raw
-    expected = {"int": "a whole number", "float": "a number"}.get(str(kind), "three comma-separated numbers")
-    raise SpecError(f"{name} must be {expected}, got {raw!r}")
+    for text in (raw, f"[{raw}]"):
+        try:
+            return tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            pass
+    return raw
 
 
 def load_spec(family: str = "prism", overrides: dict[str, Any] | None = None, physics: str = PHYSICS[0]) -> PrismSpec:
@@ -206,20 +176,21 @@ def load_spec(family: str = "prism", overrides: dict[str, Any] | None = None, ph
         if key not in _FIELDS:
             raise SpecError(f"unknown spec key {key!r}; known keys: {', '.join(_FIELDS)}")
     merged: dict[str, Any] = dict(table)
-    if overrides and "bars" in overrides:
-        merged["bars"] = _coerce("bars", overrides["bars"])
+    overrides = {key: _from_text(value) for key, value in (overrides or {}).items()}
+    if "bars" in overrides:
+        merged["bars"] = overrides["bars"]
     bars_key = str(merged.get("bars"))
     merged.update(by_bars.get(bars_key, {}))
     merged.update(variant)
     merged.update(variant_by_bars.get(bars_key, {}))
-    merged.update(overrides or {})
+    merged.update(overrides)
     missing = [name for name in _FIELDS if name not in merged]
     if missing:
         raise SpecError(f"{path.name} lacks spec keys: {', '.join(missing)}")
     unknown = [key for key in merged if key not in _FIELDS]
     if unknown:
         raise SpecError(f"{path.name} has unknown spec keys: {', '.join(unknown)}")
-    return PrismSpec(**{name: _coerce(name, merged[name]) for name in _FIELDS})
+    return _build(merged)
 
 
 def spec_from_dict(raw: dict[str, Any], source: str) -> PrismSpec:
@@ -233,7 +204,7 @@ def spec_from_dict(raw: dict[str, Any], source: str) -> PrismSpec:
     if missing or unknown:
         what = f"lacks {', '.join(missing)}" if missing else f"has unknown keys {', '.join(unknown)}"
         raise SpecError(f"{source}: its spec {what}")
-    return PrismSpec(**{name: _coerce(name, raw[name]) for name in _FIELDS})
+    return _build(raw, f"{source}: its spec ")
 
 
 def parse_overrides(pairs: list[str]) -> dict[str, str]:

@@ -17,6 +17,9 @@ import can
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from tensegrity_bench.hardware.codec import CODECS, MITRanges
+from tensegrity_bench.validation import problem
+
+_TYPO = "is not a robot.toml key (a typo?); see examples/robot.toml"
 
 
 class HardwareConfigError(ValueError):
@@ -143,18 +146,6 @@ class _FileT(_Table):
     log: _LogT = Field(default_factory=_LogT)
 
 
-def _one_line(path: Path, err: ValidationError) -> str:
-    """The first problem of a pydantic error as robot.toml's own words: where, what, what it got."""
-    first = err.errors()[0]
-    where = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in first["loc"]).replace(".[", "[")
-    if first["type"] == "extra_forbidden":
-        return f"{path}: {where} is not a robot.toml key (a typo?); see examples/robot.toml"
-    if first["type"] == "missing":
-        return f"{path}: {where} is missing"
-    what = first["msg"].removeprefix("Input should be ").removeprefix("Value error, ")
-    return f"{path}: {where} must be {what}, got {first.get('input')!r}"
-
-
 def load_config(path: Path, actuators: list[str] | None = None) -> RobotConfig:
     """Read and validate robot.toml; ``actuators`` (the morphology's) must each have one motor."""
     if not path.is_file():
@@ -166,7 +157,7 @@ def load_config(path: Path, actuators: list[str] | None = None) -> RobotConfig:
     try:
         table = _FileT.model_validate(raw)
     except ValidationError as err:
-        raise HardwareConfigError(_one_line(path, err)) from None
+        raise HardwareConfigError(f"{path}: {problem(err, unknown=_TYPO)}") from None
     bars, interface, codec = table.robot.bars, table.can.interface, table.codec.name
     if interface not in can.VALID_INTERFACES:
         raise HardwareConfigError(
