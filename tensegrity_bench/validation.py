@@ -8,8 +8,10 @@ the field, what it must be and what it got.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import functools
 import typing
+from collections.abc import Iterable
 from typing import Any, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
@@ -17,16 +19,42 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
 T = TypeVar("T")
 
 
-def problem(err: ValidationError, unknown: str = "is not a known key") -> str:
+def nearest(key: str, known: Iterable[str]) -> str:
+    """``" (did you mean 'x'?)"`` for the closest of ``known`` to a mistyped ``key``, else ``""``."""
+    close = difflib.get_close_matches(key, list(known), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _keys_at(model: type[BaseModel], loc: tuple[int | str, ...]) -> list[str]:
+    """The field names of the (nested) model that ``loc`` points into; [] where it is no model."""
+    current: Any = model
+    for part in loc:
+        if isinstance(part, int):  # an item of a list field
+            args = typing.get_args(current)
+            current = args[0] if args else None
+            continue
+        if not (isinstance(current, type) and issubclass(current, BaseModel)) or part not in current.model_fields:
+            return []
+        current = current.model_fields[part].annotation
+    return list(current.model_fields) if isinstance(current, type) and issubclass(current, BaseModel) else []
+
+
+def problem(
+    err: ValidationError, unknown: str = "is not a known key", model: type[BaseModel] | None = None, where_all: str = ""
+) -> str:
     """The first problem of ``err`` as ``"where must be what, got value"`` (or ``"where is missing"``).
 
-    ``unknown`` is the phrase for a key the schema does not have. A check of the object as a whole
-    (a ``__post_init__`` or model validator raising ValueError) comes back as its own message.
+    ``unknown`` is the phrase for a key the schema does not have; with the ``model`` that was
+    validated, the nearest valid key is named too, else ``where_all`` (where to find them all). A
+    check of the object as a whole (a ``__post_init__`` or model validator raising ValueError) comes
+    back as its own message.
     """
     first = err.errors()[0]
     where = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in first["loc"]).replace(".[", "[")
     if first["type"] == "extra_forbidden":
-        return f"{where} {unknown}"
+        loc = tuple(first["loc"])
+        hint = nearest(str(loc[-1]), _keys_at(model, loc[:-1])) if model is not None else ""
+        return f"{where} {unknown}{hint or where_all}"
     if first["type"] == "missing":
         return f"{where} is missing"
     what = first["msg"].removeprefix("Input should be ").removeprefix("Value error, ")

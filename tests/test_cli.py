@@ -110,12 +110,13 @@ def test_spec_overrides_and_precedence() -> None:
         ({"friction": "0.8,0.01"}, "friction[2] is missing"),
         ({"friction": "0.8,-1,0"}, "friction[1] must be greater than or equal to 0, got -1"),
         ({"servo_gain": "0"}, "servo_gain must be greater than 0, got 0"),
+        ({"prestres": "100"}, "unknown spec key 'prestres' (did you mean 'prestress'?); known keys: bars, rod_length"),
     ],
 )
 def test_a_bad_spec_value_is_one_line_naming_the_field(overrides: dict[str, str], message: str) -> None:
     with pytest.raises(SpecError) as err:
         load_spec(overrides=overrides)
-    assert str(err.value) == message
+    assert str(err.value).startswith(message) and "\n" not in str(err.value)
 
 
 def test_a_graph_spec_and_a_replaced_spec_are_checked_like_the_toml() -> None:

@@ -10,10 +10,20 @@ import mujoco
 import numpy as np
 import pytest
 
-from tensegrity_bench.generator.build import Morphology, cap_positions, morphology_files
+from tensegrity_bench.generator import build
+from tensegrity_bench.generator.build import (
+    GenerationError,
+    Morphology,
+    SagWarning,
+    cap_positions,
+    generate,
+    morphology_files,
+)
 from tensegrity_bench.generator.formfind import min_rod_clearance
+from tensegrity_bench.generator.spec import load_spec
 
 from .conftest import morphology
+from .test_cli import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 HOLD_SECONDS = 5.0
@@ -78,6 +88,19 @@ def test_holds_prestressed_rest_pose_under_gravity(morph: Morphology) -> None:
         assert caps[:, 2].min() > morph.spec.cap_radius - 0.01, "an end cap sank into the ground"
         assert min_rod_clearance(caps, n) > 2 * morph.spec.rod_radius - CONTACT_SOFTNESS, "rods interpenetrate"
     assert int(data.warning.number.sum()) == 0
+
+
+def test_a_spec_that_sags_too_far_is_refused_and_one_near_it_warns(monkeypatch, capsys, tmp_path: Path) -> None:
+    spec = load_spec()  # the 3-bar sags 1.9 % at home: limits below it stand in for a floppy robot
+    with pytest.raises(GenerationError, match=r"sags 1\.9 % from its form-found shape under gravity \(limit 1 %\)"):
+        generate(spec, sag_limit=0.01)
+    monkeypatch.setattr(build, "SAG_WARN", 0.01)
+    with pytest.warns(SagWarning, match=r"sags 1\.9 %"):
+        generate(spec)
+    assert run_cli(["generate", "--no-preview", "--out", str(tmp_path)], monkeypatch) == 0
+    err = capsys.readouterr().err
+    said = "the settled robot sags 1.9 % from its form-found shape under gravity"
+    assert err == f"warning: prism3: {said} (warned above 1 %)\n"
 
 
 def test_every_resting_pose_is_at_rest_on_the_ground() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Annotated
 
@@ -10,7 +11,7 @@ from rich.console import Console
 from rich.table import Table
 
 from tensegrity_bench.cli.errors import UserError, check_writable_dir
-from tensegrity_bench.generator.build import GenerationError, write_morphology
+from tensegrity_bench.generator.build import GenerationError, SagWarning, write_morphology
 from tensegrity_bench.generator.build import generate as build_morphology
 from tensegrity_bench.generator.spec import MAX_BARS, MIN_BARS, SpecError, load_spec, parse_overrides
 
@@ -64,10 +65,16 @@ def generate(
     except SpecError as err:
         raise UserError(str(err)) from None
     check_writable_dir(out, "--out")
-    try:
-        morphs = [build_morphology(spec) for spec in specs]
-    except (SpecError, GenerationError) as err:
-        raise UserError(str(err)) from None
+    morphs = []
+    for spec in specs:
+        try:
+            with warnings.catch_warnings(record=True) as caught:  # a SagWarning is a one-line note, not a stack
+                warnings.simplefilter("always", SagWarning)
+                morphs.append(build_morphology(spec))
+        except (SpecError, GenerationError) as err:
+            raise UserError(f"prism{spec.bars}: {err}" if len(specs) > 1 else str(err)) from None
+        for warning in caught:
+            typer.echo(f"warning: prism{spec.bars}: {warning.message}", err=True)
 
     rows = [
         ("rods / active / passive", lambda s: f"{s['rods']} / {s['active_cables']} / {s['passive_cables']}"),

@@ -7,6 +7,7 @@ them (plus a preview PNG) atomically: either every file of the morphology lands 
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,10 +34,18 @@ SETTLED_DRIFT = 1e-2  # m, largest end-cap drift over DRIFT_WINDOW accepted as "
 DRIFT_WINDOW = 1.0  # s
 RELAX_CHUNK = 5  # physics steps between kinetic-energy checks while settling
 QPOS_DECIMALS = 6  # keyframe qpos precision in the MJCF, also applied before it is stored
+# Gravity sag: the largest relative change of an end-cap distance from the form-found shape to the
+# settled home pose. The committed v1 models sag 2-23 %, v0's 8-12 bars 31-42 %.
+SAG_WARN = 0.3  # above: SagWarning with the figure
+SAG_LIMIT = 0.5  # above: GenerationError (the robot on the floor is no longer the prism that was form-found)
 
 
 class GenerationError(RuntimeError):
     """The spec form-finds, but the simulated robot does not hold its shape (one-line message)."""
+
+
+class SagWarning(UserWarning):
+    """The settled robot sags more than SAG_WARN under gravity, but less than SAG_LIMIT."""
 
 
 @dataclass
@@ -119,12 +128,15 @@ def _frames_like(
     return pos, quat
 
 
-def generate(spec: PrismSpec) -> Morphology:
+def generate(spec: PrismSpec, sag_limit: float = SAG_LIMIT) -> Morphology:
     """Form-find ``spec``, settle it on each resting face and build its MJCF and graph.
+
+    Warns:
+        SagWarning: gravity deforms the settled robot by more than SAG_WARN (the figure is in the message).
 
     Raises:
         SpecError: the spec has no valid rest shape (rods too short, rods touching, ...).
-        GenerationError: the simulated shape does not settle.
+        GenerationError: the simulated shape does not settle, or sags more than ``sag_limit``.
     """
     form = form_find(spec)
     clearance = min_rod_clearance(form.nodes, spec.bars)
@@ -176,6 +188,12 @@ def generate(spec: PrismSpec) -> Morphology:
         raise GenerationError(
             f"{morph.summary['slack_cables']} cable(s) slack in the settled home pose; raise prestress"
         )
+    sag = morph.summary["home_shape_error"]
+    said = f"the settled robot sags {100 * sag:.1f} % from its form-found shape under gravity"
+    if sag > sag_limit:
+        raise GenerationError(f"{said} (limit {100 * sag_limit:.0f} %); raise prestress or passive_stiffness")
+    if sag > min(SAG_WARN, sag_limit):
+        warnings.warn(f"{said} (warned above {100 * SAG_WARN:.0f} %)", SagWarning, stacklevel=2)
     return morph
 
 

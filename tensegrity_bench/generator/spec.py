@@ -17,7 +17,7 @@ from typing import Annotated, Any
 from pydantic import BeforeValidator, ConfigDict, Field, ValidationError
 from pydantic.dataclasses import dataclass
 
-from tensegrity_bench.validation import problem
+from tensegrity_bench.validation import nearest, problem
 
 MIN_BARS = 3  # a 2-bar "prism" has no polygon faces
 MAX_BARS = 12  # the range; larger N gives rings shorter than the command range
@@ -174,7 +174,7 @@ def load_spec(family: str = "prism", overrides: dict[str, Any] | None = None, ph
     by_bars, variant_by_bars = table.pop("by_bars", {}), variant.pop("by_bars", {})
     for key in overrides or {}:
         if key not in _FIELDS:
-            raise SpecError(f"unknown spec key {key!r}; known keys: {', '.join(_FIELDS)}")
+            raise SpecError(f"unknown spec key {key!r}{nearest(key, _FIELDS)}; known keys: {', '.join(_FIELDS)}")
     merged: dict[str, Any] = dict(table)
     overrides = {key: _from_text(value) for key, value in (overrides or {}).items()}
     if "bars" in overrides:
@@ -189,7 +189,7 @@ def load_spec(family: str = "prism", overrides: dict[str, Any] | None = None, ph
         raise SpecError(f"{path.name} lacks spec keys: {', '.join(missing)}")
     unknown = [key for key in merged if key not in _FIELDS]
     if unknown:
-        raise SpecError(f"{path.name} has unknown spec keys: {', '.join(unknown)}")
+        raise SpecError(f"{path.name} has unknown spec keys: {', '.join(k + nearest(k, _FIELDS) for k in unknown)}")
     return _build(merged)
 
 
@@ -202,7 +202,11 @@ def spec_from_dict(raw: dict[str, Any], source: str) -> PrismSpec:
     missing = [name for name in _FIELDS if name not in raw]
     unknown = [key for key in raw if key not in _FIELDS]
     if missing or unknown:
-        what = f"lacks {', '.join(missing)}" if missing else f"has unknown keys {', '.join(unknown)}"
+        what = (
+            f"lacks {', '.join(missing)}"
+            if missing
+            else f"has unknown keys {', '.join(k + nearest(k, _FIELDS) for k in unknown)}"
+        )
         raise SpecError(f"{source}: its spec {what}")
     return _build(raw, f"{source}: its spec ")
 

@@ -19,8 +19,6 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from tensegrity_bench.hardware.codec import CODECS, MITRanges
 from tensegrity_bench.validation import problem
 
-_TYPO = "is not a robot.toml key (a typo?); see examples/robot.toml"
-
 
 class HardwareConfigError(ValueError):
     """A robot.toml that cannot be used (one-line message)."""
@@ -157,7 +155,8 @@ def load_config(path: Path, actuators: list[str] | None = None) -> RobotConfig:
     try:
         table = _FileT.model_validate(raw)
     except ValidationError as err:
-        raise HardwareConfigError(f"{path}: {problem(err, unknown=_TYPO)}") from None
+        said = problem(err, "is not a robot.toml key", _FileT, " (examples/robot.toml has them all)")
+        raise HardwareConfigError(f"{path}: {said}") from None
     bars, interface, codec = table.robot.bars, table.can.interface, table.codec.name
     if interface not in can.VALID_INTERFACES:
         raise HardwareConfigError(
