@@ -34,7 +34,9 @@ def resting_faces(nodes: np.ndarray, margin: float = 1e-3) -> list[np.ndarray]:
     """Outward unit normals of the hull faces the robot can rest on, in a fixed order.
 
     Coplanar hull triangles are merged. The order is by node ids of the face, so it is the same on
-    every machine.
+    every machine. The normals are qhull's own plane equations (scipy): trimesh's hull (the same qhull)
+    recomputes them by cross products, 1e-16 away, and the settled rest poses then move by up to
+    2e-5 m, a physics change (measured on the committed v1 3-bar's rest_1 and rest_3 keyframes).
     """
     hull = ConvexHull(nodes)
     com = nodes.mean(axis=0)
