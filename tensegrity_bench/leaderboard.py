@@ -23,11 +23,8 @@ interval (seeds resampled within each cell), as rliable computes it.
 
 from __future__ import annotations
 
-import csv
 import datetime as dt
-import io
 import json
-import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -72,6 +69,7 @@ COLUMNS = (
     "packages",
 )
 PROVENANCE_COLUMNS = COLUMNS[-5:]
+OPTIONAL_COLUMNS = ("train_steps", "seed", "level", *PROVENANCE_COLUMNS)  # may be empty; every other one may not
 # The per-cell score of a composed trajectory (higher is better after the sign); a task's own score
 # is its registry tag ``score`` (tensegrity_bench.envs.tasks.register_task), else its return.
 TRAJECTORY_SCORE = ("waypoints_reached", 1.0)
@@ -271,28 +269,32 @@ def provenance_columns(results: Results) -> dict[str, str]:
 
 
 def read_board(path: Path) -> list[dict[str, str]]:
-    """Every row of a leaderboard CSV, checked; a corrupt file raises LeaderboardError."""
+    """Every row of a leaderboard CSV as text, checked; a corrupt file raises LeaderboardError."""
     if not path.exists():
         return []
-    text = path.read_text()
-    reader = csv.DictReader(io.StringIO(text))
-    columns = tuple(reader.fieldnames or ())
+    import pandas as pd
+
+    try:
+        frame = pd.read_csv(path, dtype=str, keep_default_na=False, skip_blank_lines=True)
+    except pd.errors.EmptyDataError:
+        frame = pd.DataFrame()
+    except pd.errors.ParserError as err:  # "Error tokenizing data. C error: Expected 23 fields in line 5, saw 24"
+        raise LeaderboardError(
+            f"{path} is corrupt ({str(err).strip().splitlines()[-1].split('error: ')[-1]})"
+        ) from None
+    columns = tuple(frame.columns)
     if columns not in (COLUMNS, COLUMNS[: -len(PROVENANCE_COLUMNS)]):  # the latter: a board from before provenance
         raise LeaderboardError(f"{path} does not have the leaderboard columns; fix or move it before submitting")
-    rows = []
-    for line, row in enumerate(reader, start=2):
-        if None in row or any(v is None for v in row.values()):
-            raise LeaderboardError(f"{path} line {line} is corrupt (wrong number of fields)")
-        for column in PROVENANCE_COLUMNS:
-            row.setdefault(column, "")
-        try:
-            finite = all(math.isfinite(float(row[k])) for k in ("mean", "ci_low", "ci_high"))
-        except ValueError:
-            finite = False
-        if not finite:
-            raise LeaderboardError(f"{path} line {line} is corrupt (mean/ci not numbers)")
-        rows.append(row)
-    return rows
+    required = [c for c in frame.columns if c not in OPTIONAL_COLUMNS]
+    empty = (frame[required] == "").any(axis=1)  # a line cut short, or a hand edit that blanked a field
+    numbers = frame[["mean", "ci_low", "ci_high"]].apply(pd.to_numeric, errors="coerce").to_numpy(dtype=float)
+    bad = empty.to_numpy() | ~np.isfinite(numbers).all(axis=1)
+    if bad.any():
+        row = int(np.flatnonzero(bad)[0])
+        blank = [c for c in required if frame.at[row, c] == ""]
+        why = f"{blank[0]} is empty" if blank else "mean/ci not numbers"
+        raise LeaderboardError(f"{path} line {row + 2} is corrupt ({why})")
+    return frame.reindex(columns=list(COLUMNS), fill_value="").to_dict("records")
 
 
 def submit(results_path: Path, root: Path, name: str, train_steps: int | None = None, seed: int | None = None) -> Path:
@@ -319,10 +321,10 @@ def submit(results_path: Path, root: Path, name: str, train_steps: int | None = 
 
 
 def _write(path: Path, rows: Sequence[dict[str, str]]) -> None:
+    import pandas as pd
+
     with atomic_path(path) as tmp, tmp.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
+        pd.DataFrame(list(rows), columns=list(COLUMNS)).to_csv(fh, index=False, lineterminator="\r\n")
         fh.flush()
         os.fsync(fh.fileno())
 
@@ -346,39 +348,43 @@ def iqm_with_ci(scores: np.ndarray, seed: int = 0) -> tuple[float, float, float]
     return point, float(low), float(high)
 
 
-def ranking(rows: Sequence[dict[str, str]]) -> list[dict[str, Any]]:
-    """Per algo: IQM over seeds x cells of each cell's best-normalized score, best first."""
-    cells: dict[tuple[str, str], dict[str, float]] = {}
-    for r in rows:
-        r = {**r, "algo": canonical(r["algo"])}  # rows written before names were canonical
-        metric, sign = score_of(r["task"])
-        if r["metric"].split("@")[0] != metric:
-            continue
-        cell = (r["task"], r["bars"], r["perturbation"], r["level"], r["metric"])
-        cells.setdefault((r["algo"], r["submission"]), {})["/".join(cell)] = sign * float(r["mean"])
-    best: dict[str, float] = {}
-    for scores in cells.values():
-        for k, v in scores.items():
-            best[k] = max(best.get(k, 0.0), abs(v))
-    cells = {run: {k: v / best[k] if best[k] > 0 else 0.0 for k, v in scores.items()} for run, scores in cells.items()}
-    by_algo: dict[str, list[dict[str, float]]] = {}
-    for (algo, _), scores in cells.items():
-        by_algo.setdefault(algo, []).append(scores)
+def ranking(rows: Sequence[dict[str, str]] | Any) -> list[dict[str, Any]]:
+    """Per algo: IQM over seeds x cells of each cell's best-normalized score, best first.
+
+    ``rows`` are a board's rows (:func:`read_board`) or its DataFrame (:func:`load`). A run is one
+    submission; its score in a cell is the mean of the task's own metric, signed so that higher is
+    better, divided by the largest magnitude any run reached in that cell.
+    """
+    import pandas as pd
+
+    board = pd.DataFrame(rows, columns=list(COLUMNS)).astype({"mean": float})
+    if board.empty:
+        return []
+    board["algo"] = board["algo"].map(canonical)  # rows written before names were canonical
+    metric_sign = board["task"].map(score_of)
+    board = board[board["metric"].str.split("@").str[0] == metric_sign.str[0]]
+    board = board.assign(
+        score=board["mean"] * metric_sign.str[1],
+        cell=board[["task", "bars", "perturbation", "level", "metric"]].astype(str).agg("/".join, axis=1),
+    )
+    runs = board.drop_duplicates(["algo", "submission", "cell"], keep="last")  # a cell scored twice: the last
+    scores = runs.pivot(index=["algo", "submission"], columns="cell", values="score")
+    scores = scores.reindex(runs[["algo", "submission"]].drop_duplicates().itertuples(index=False, name=None))
+    best = scores.abs().max()
+    normalized = scores / best.where(best > 0, 1.0)  # a cell where every run scored 0 stays 0
     out = []
-    for algo, runs in by_algo.items():
-        keys = sorted(set.intersection(*(set(r) for r in runs)))
-        matrix = np.array([[r[k] for k in keys] for r in runs])
-        iqm, low, high = iqm_with_ci(matrix)
-        names = sorted(sub for a, sub in cells if a == algo)
+    for algo in pd.unique(runs["algo"]):
+        mine = normalized.loc[[algo]].dropna(axis=1)  # the cells every run of this algo has
+        iqm, low, high = iqm_with_ci(mine.to_numpy())
         out.append(
             {
                 "algo": algo,
-                "runs": len(runs),
-                "cells": len(keys),
+                "runs": len(mine),
+                "cells": mine.shape[1],
                 "iqm": iqm,
                 "ci_low": low,
                 "ci_high": high,
-                "submissions": names,
+                "submissions": sorted(mine.index.get_level_values("submission")),
             }
         )
     return sorted(out, key=lambda r: -r["iqm"])

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import functools
 import itertools
 import json
@@ -41,15 +40,11 @@ def _save(fig: Any, out: Path) -> Path:
 
 
 def _curve(run: Path) -> tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarray]:
+    import pandas as pd
+
     config = json.loads((run / "config.json").read_text())
-    steps, wall, ret = [], [], []
-    with (run / "curve.csv").open(newline="") as fh:
-        for row in csv.DictReader(fh):
-            if row["episodic_return"]:
-                steps.append(int(row["step"]))
-                wall.append(float(row["wall_time_s"]))
-                ret.append(float(row["episodic_return"]))
-    r, s, w = np.asarray(ret), np.asarray(steps), np.asarray(wall)
+    episodes = pd.read_csv(run / "curve.csv").dropna(subset=["episodic_return"])  # eval rows have no return
+    r, s, w = (episodes[c].to_numpy() for c in ("episodic_return", "step", "wall_time_s"))
     if len(r) >= SMOOTH:  # trailing moving average, plotted at the episode that completes it
         r, s, w = np.convolve(r, np.ones(SMOOTH) / SMOOTH, mode="valid"), s[SMOOTH - 1 :], w[SMOOTH - 1 :]
     return config, s, w, r

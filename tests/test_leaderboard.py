@@ -99,7 +99,17 @@ def test_duplicates_and_invalid_results_leave_the_board_unchanged(tmp_path: Path
     refused(tmp_path / "missing.json", "g", "does not exist")
 
 
-def test_a_corrupt_board_is_refused_not_rewritten(tmp_path: Path, monkeypatch, capsys) -> None:
+@pytest.mark.parametrize(
+    ("corrupt", "why"),
+    [
+        (lambda text: text + "broken,row\n", "is corrupt (policy_sha256 is empty)"),  # a row cut short
+        (lambda text: text + text.splitlines()[1] + ",extra\n", "is corrupt (Expected 23 fields in line"),
+        (lambda text: text.replace(text.splitlines()[1].split(",")[10], "high", 1), "line 2 is corrupt (mean/ci"),
+        (lambda text: text.replace(text.splitlines()[1].split(",")[10], "nan", 1), "line 2 is corrupt (mean/ci"),
+        (lambda text: text.replace("\r\none,", "\r\n,", 1), "line 2 is corrupt (submission is empty)"),
+    ],
+)
+def test_a_corrupt_board_is_refused_not_rewritten(tmp_path: Path, monkeypatch, capsys, corrupt, why: str) -> None:
     root = tmp_path / "boards"
     assert (
         submit(
@@ -110,15 +120,15 @@ def test_a_corrupt_board_is_refused_not_rewritten(tmp_path: Path, monkeypatch, c
         == 0
     )
     board = board_path(root, "nominal")
-    board.write_text(board.read_text() + "broken,row\n")
-    corrupt = board.read_bytes()
+    board.write_bytes(corrupt(board.read_bytes().decode()).encode())
+    before = board.read_bytes()
     code, err = submit(
         [str(write(tmp_path, "b.json", fake_results("nominal", "bbb"))), "--name", "two", "--root", str(root)],
         monkeypatch,
         capsys,
     )
-    assert code == 2 and "is corrupt" in err
-    assert board.read_bytes() == corrupt
+    assert code == 2 and why in err and err.count("\n") == 1, err
+    assert board.read_bytes() == before
 
 
 def test_two_concurrent_submits_both_land(tmp_path: Path) -> None:

@@ -197,28 +197,24 @@ def train(
 
 def _summary(run: Path, policy: Path) -> None:
     """The closing table: steps, wall-clock, steps/s, the last 10 episodes' return, the policy files."""
-    import csv
-
+    import pandas as pd
     from rich.console import Console
     from rich.table import Table
 
-    with (run / "curve.csv").open(newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    episodes = [r for r in rows if r["episodic_return"]]
-    evals = [r for r in rows if r["eval_return"]]
-    last = rows[-1] if rows else {"step": "0", "wall_time_s": "0"}
-    steps, wall = int(last["step"]), float(last["wall_time_s"])
+    curve = pd.read_csv(run / "curve.csv")
+    episodes, evals = curve["episodic_return"].dropna(), curve["eval_return"].dropna()
+    steps, wall = (int(curve["step"].iloc[-1]), float(curve["wall_time_s"].iloc[-1])) if len(curve) else (0, 0.0)
     table = Table(title=f"{run.name}: done", show_header=False)
     table.add_column("figure")
     table.add_column("value", justify="right")
     table.add_row("env steps", f"{steps:,}")
     table.add_row("wall-clock", f"{wall / 60:.1f} min")
     table.add_row("steps/s (whole run)", f"{steps / wall:.1f}" if wall > 0 else "-")
-    if episodes:
-        recent = [float(r["episodic_return"]) for r in episodes[-10:]]
-        table.add_row(f"return, last {len(recent)} episodes", f"{sum(recent) / len(recent):.2f}")
-    if evals:
-        table.add_row("last deterministic eval return", f"{float(evals[-1]['eval_return']):.2f}")
+    if len(episodes):
+        recent = episodes.iloc[-10:]
+        table.add_row(f"return, last {len(recent)} episodes", f"{recent.mean():.2f}")
+    if len(evals):
+        table.add_row("last deterministic eval return", f"{evals.iloc[-1]:.2f}")
     for label, path in (("policy file (TorchScript)", policy), ("policy file (ONNX)", policy.with_suffix(".onnx"))):
         if path.is_file():
             table.add_row(label, str(path))
