@@ -30,7 +30,7 @@ test: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -W error::DeprecationWarning
 
 morphologies: setup
 	$(BIN)/tbench generate --bars 3,4,5 --out morphologies

@@ -12,12 +12,19 @@ cells of its own task unless told otherwise (``--policy TASK=FILE``, ``--any-tas
 
 Actions are in [-1, 1], float32. Helpers here save a ``torch.nn.Module`` or a Stable-Baselines3
 model in this format and load and check any such file.
+
+torch deprecates torch.jit; TorchScript stays this project's PyTorch format while torch ships it
+(see :func:`torchscript`), and every file ``tbench train`` writes has an ONNX twin
+(:mod:`tensegrity_bench.onnx_policy`), the format to move to.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import warnings
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -81,6 +88,22 @@ class PolicyMeta:
         return cls(*fields, version, morphology)
 
 
+@contextlib.contextmanager
+def torchscript() -> Iterator[None]:
+    """Call torch.jit (script, trace, save, load) without torch's notice that torch.jit is deprecated.
+
+    Why TorchScript is kept, measured on a 2-core Xeon with one torch thread for one observation of
+    the committed G-SAC-2 tracking policy: TorchScript 109 us p50, torch.export's successor
+    (``ExportedProgram.module()``) 314 us, ONNX Runtime 81 us. The successor would make evaluation
+    ~3x slower, so files stay TorchScript until torch drops it, and ONNX (written beside every
+    policy file) is the way out. Only the notices naming ``torch.jit`` are silenced; any other
+    warning shows.
+    """
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"`torch\.jit\.\w+` is deprecated", category=DeprecationWarning)
+        yield
+
+
 def _tensor(x: Any) -> torch.Tensor:
     """A float32 tensor sharing memory with ``x`` where it already is a float32 array."""
     if isinstance(x, np.ndarray) and x.dtype == np.float32:
@@ -103,7 +126,8 @@ class Policy:
             return
         extra = {META_FILE: ""}
         try:
-            self.module = torch.jit.load(str(self.path), map_location="cpu", _extra_files=extra)
+            with torchscript():
+                self.module = torch.jit.load(str(self.path), map_location="cpu", _extra_files=extra)
         except Exception:  # torch raises RuntimeError or ValueError with multi-line C++ traces
             raise PolicyError(f"{self.path} is not a TorchScript file (save it with torch.jit.save)") from None
         if not extra[META_FILE]:
@@ -207,13 +231,15 @@ def save_policy(
     else:
         module = module.eval()
         try:
-            scripted = torch.jit.script(module)
+            with torchscript():
+                scripted = torch.jit.script(module)
         except Exception:
             if example is None:
                 raise
-            scripted = torch.jit.trace(module, example)
+            with torchscript():
+                scripted = torch.jit.trace(module, example)
     out = Path(path)
-    with atomic_path(out) as tmp:
+    with atomic_path(out) as tmp, torchscript():
         torch.jit.save(scripted, str(tmp), _extra_files={META_FILE: json.dumps(asdict(meta), sort_keys=True)})
     return out
 
@@ -240,6 +266,6 @@ def export_sb3(
     dim = int(np.prod(model.observation_space.shape))
     example = torch.zeros(2, dim)
     meta = PolicyMeta("flat", task, bars, type(model).__name__.lower(), name, version=version, morphology=morphology)
-    with torch.no_grad():
+    with torch.no_grad(), torchscript():
         traced = torch.jit.trace(_SB3Deterministic(policy), example, check_trace=False)
     return save_policy(traced, path, meta)

@@ -11,10 +11,23 @@ import pytest
 from tensegrity_bench.generator.build import Morphology, generate
 from tensegrity_bench.generator.spec import load_spec
 
+# Third-party notices the tests cause on purpose, by message. Applied as marks, which outrank the
+# command line, so `pytest -W error::DeprecationWarning` fails on every other deprecation.
+EXPECTED_WARNINGS = (
+    # Gymnasium, whenever an older id is made: the tests make the v0 ids on purpose.
+    "ignore:.*is out of date. You should consider upgrading to version:DeprecationWarning",
+)
+
 
 def pytest_configure(config: pytest.Config) -> None:
     """A fresh morphology cache per test session (subprocesses inherit it): no test reads a user's."""
     os.environ["TBENCH_CACHE"] = tempfile.mkdtemp(prefix="tbench-cache-")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        for expected in EXPECTED_WARNINGS:
+            item.add_marker(pytest.mark.filterwarnings(expected))
 
 
 @functools.cache

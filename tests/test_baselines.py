@@ -341,9 +341,9 @@ def test_an_onnx_file_made_outside_the_project_is_scored(tmp_path: Path, monkeyp
 
     module = torch.nn.Sequential(torch.nn.Linear(38, 6), torch.nn.Tanh())
     path = tmp_path / "mine.onnx"
-    torch.onnx.export(
-        module, (torch.zeros(1, 38),), str(path), input_names=["obs"], output_names=["action"],
-        dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}}, dynamo=False,
+    torch.onnx.export(  # torch's current exporter, as an outside user would call it
+        module, (torch.zeros(2, 38),), str(path), input_names=["obs"], output_names=["action"],
+        dynamic_shapes=({0: torch.export.Dim("batch")},), dynamo=True, verbose=False,
     )  # fmt: skip
     bare = tmp_path / "bare.onnx"
     bare.write_bytes(path.read_bytes())

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from tensegrity_bench.evaluation.suites import SUITES, get_suite, quick
-from tensegrity_bench.policy import Policy
+from tensegrity_bench.policy import Policy, torchscript
 
 from .test_cli import run_cli
 
@@ -48,7 +48,8 @@ class EdgePolicy(torch.nn.Module):
 def write(path: Path, module: torch.nn.Module, **meta) -> Path:
     record = {"format": 1, "obs_mode": "flat", "task": "any", "bars": 3, "algo": "test", "name": path.stem}
     record.update(meta)
-    torch.jit.save(torch.jit.script(module), str(path), _extra_files={"tbench.json": json.dumps(record)})
+    with torchscript():
+        torch.jit.save(torch.jit.script(module), str(path), _extra_files={"tbench.json": json.dumps(record)})
     return path
 
 
@@ -186,10 +187,12 @@ def test_bad_policy_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsy
     junk.write_bytes(b"not a zip")
     assert "not a TorchScript file" in _err([str(junk), *common], monkeypatch, capsys)
     bare = tmp_path / "bare.pt"
-    torch.jit.save(torch.jit.script(FlatPolicy()), str(bare))
+    with torchscript():
+        torch.jit.save(torch.jit.script(FlatPolicy()), str(bare))
     assert "no tbench.json" in _err([str(bare), *common], monkeypatch, capsys)
     bad = tmp_path / "bad.pt"
-    torch.jit.save(torch.jit.script(FlatPolicy()), str(bad), _extra_files={"tbench.json": "{not json"})
+    with torchscript():
+        torch.jit.save(torch.jit.script(FlatPolicy()), str(bad), _extra_files={"tbench.json": "{not json"})
     assert "not valid JSON" in _err([str(bad), *common], monkeypatch, capsys)
     wrong = write(tmp_path / "wrong.pt", FlatPolicy(), obs_mode="pixels")
     assert "obs_mode must be" in _err([str(wrong), *common], monkeypatch, capsys)

@@ -34,7 +34,7 @@ from tensegrity_bench.baselines.rundir import (
     PositiveInt,
 )
 from tensegrity_bench.envs import make
-from tensegrity_bench.policy import PolicyMeta, save_policy
+from tensegrity_bench.policy import PolicyMeta, save_policy, torchscript
 
 LOG_2 = math.log(2.0)
 
@@ -117,7 +117,8 @@ class SACAgent:
         edits to the source during a long run cannot break the export at its end.
         """
         if self._policy_module is None:
-            self._policy_module = torch.jit.script(self.policy_nn().eval())
+            with torchscript():
+                self._policy_module = torch.jit.script(self.policy_nn().eval())
         return self._policy_module
 
     def policy_nn(self) -> nn.Module:
