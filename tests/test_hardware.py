@@ -182,16 +182,10 @@ def _bad(tmp: Path, old: str, new: str) -> Path:
         ('"15" = 5', '"15" = 4', "no marker for end cap 5"),
         ("id = 1\n", "id = 4096\n", "motor[0].id must be less than or equal to 2047, got 4096"),
         ('on_fault = "hold"', 'on_fault = "panic"', "safety.on_fault must be 'hold' or 'disable'"),
-        (
-            "[safety]",
-            "[saftey]",
-            "saftey is not a robot.toml key (did you mean 'safety'?)",
-        ),
-        (
-            "slew_m_per_s =",
-            "slew_m_per_sec =",
-            "slew_m_per_sec is not a robot.toml key (did you mean 'slew_m_per_s'?)",
-        ),
+        ("[safety]", "[saftey]", "saftey is not a robot.toml key (did you mean 'safety'?)"),
+        ("slew_m_per_s =", "slew_m_per_sec =", "safety.slew_m_per_sec is not a robot.toml key (did you mean 'slew_m"),
+        ("kd = 1.0\n", "kdd = 1.0\n", "].kdd is not a robot.toml key (did you mean 'kd'?)"),  # in a list
+        ("[log]", "[telemetry]", "telemetry is not a robot.toml key (examples/robot.toml has them all)"),
         ("length_max = 0.8", "length_max = inf", "safety.length_max must be a finite number, got inf"),
         ("kp = 20.0", "kp = 5000.0", "motor[0].kp = 5000.0 exceeds codec.kp_max = 500.0"),
         ("kp = 20.0", "kp = nan", "motor[0].kp must be a finite number, got nan"),
