@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -114,6 +115,29 @@ def test_in_process_and_worker_runs_agree(tmp_path: Path) -> None:
     two = evaluate(suite, {t: policy for t in suite.tasks()}, seed=1, workers=1)
     for a, b in zip(one.cells, two.cells, strict=True):
         assert a.per_episode == b.per_episode
+
+
+def test_a_task_subset_plays_the_whole_suites_episodes_and_reproduce_replays_recorded_seeds(tmp_path: Path) -> None:
+    from tensegrity_bench.evaluation.evaluate import evaluate
+    from tensegrity_bench.evaluation.reproduce import reproduce
+    from tensegrity_bench.evaluation.results import write_results
+
+    policy = Policy(write(tmp_path / "flat.pt", FlatPolicy()))
+    whole = quick(get_suite("nominal"))
+    full = evaluate(whole, {t: policy for t in whole.tasks()}, seed=2, workers=0)
+    turning = replace(whole, cells=tuple(c for c in whole.cells if c.task == "turn-cw"))  # the last cell alone
+    subset = evaluate(turning, {"turn-cw": policy}, seed=2, workers=0)
+    assert subset.cells[0].per_episode == full.cells[-1].per_episode  # same seeds, same episodes
+    assert subset.cells[0].metrics == full.cells[-1].metrics  # and the same bootstrap interval
+    old = full.cells[-1].per_episode  # a file whose seeds came from elsewhere (an older derivation) ...
+    moved = replace(subset, cells=(replace(subset.cells[0], per_episode=list(reversed(old))),))
+    path = tmp_path / "moved.json"
+    write_results(moved, path)
+    report = reproduce(path, workers=0)  # ... is re-run on its own recorded seeds, episode for episode
+    assert (
+        report.identical
+        and [e["seed"] for e in report.new_results.cells[0].per_episode] == [e["seed"] for e in old][::-1]
+    )
 
 
 def test_results_do_not_depend_on_the_callers_torch_threads() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import datetime as dt
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping, Sequence
 
 from tensegrity_bench import __version__
 from tensegrity_bench.envs.tensegrity_env import TensegrityEnv
@@ -13,7 +13,7 @@ from tensegrity_bench.evaluation.episode import NO_HOOKS, Hooks, episode_seed
 from tensegrity_bench.evaluation.metrics import aggregate
 from tensegrity_bench.evaluation.results import CellResult, PolicyRecord, Results
 from tensegrity_bench.evaluation.runner import CellJob, Runner
-from tensegrity_bench.evaluation.suites import Suite
+from tensegrity_bench.evaluation.suites import SUITES, Suite, get_suite
 from tensegrity_bench.policy import Policy, PolicyError
 from tensegrity_bench.provenance import provenance
 
@@ -44,9 +44,14 @@ def evaluate(
     on_step: Callable[[int], None] | None = None,
     on_cell: Callable[[CellResult], None] | None = None,
     hooks: Hooks = NO_HOOKS,
+    episode_seeds: Mapping[str, Sequence[int]] | None = None,
 ) -> Results:
     """Run ``suite`` with one policy per primitive task it needs; returns the results record.
 
+    Episode seeds follow ``seed``, the cell's index in the registered suite of that name (so a
+    subset, e.g. ``tbench eval --task``, plays the same episodes as the whole suite; a cell the
+    registered suite lacks uses its position in ``suite``) and the episode's number;
+    ``episode_seeds`` (cell key -> seeds) replays recorded ones instead (``tbench reproduce``).
     ``hooks`` (:class:`tensegrity_bench.evaluation.episode.Hooks`): a per-step callback and a
     trajectory planner, run in this process (``workers`` must be 0 with hooks).
 
@@ -63,9 +68,11 @@ def evaluate(
     if workers is None:  # hooks run in this process
         workers = 0 if hooks != NO_HOOKS else max((os.cpu_count() or 1) - 1, 0)
 
+    registered = {c.key: i for i, c in enumerate(get_suite(suite.name).cells)} if suite.name in SUITES else {}
+    indices = [registered.get(cell.key, position) for position, cell in enumerate(suite.cells)]
     jobs = []
     morphologies: list[dict[str, str]] = []  # per cell: the model it runs on (file or generated) and its digest
-    for index, cell in enumerate(suite.cells):  # every cell's env must fit its policies before anything runs
+    for index, cell in zip(indices, suite.cells, strict=True):  # every env must fit its policies before any runs
         needed = {cell.task} | (suite.tasks() if cell.trajectory else set())
         probe = TensegrityEnv(
             task=cell.task, bars=cell.bars, obs_mode=obs_mode, version=cell.version, morphology=cell.morphology
@@ -75,11 +82,13 @@ def evaluate(
         probe.close()
         morphologies.append({"source": probe.morphology.source, "sha256": probe.morphology.digest})
         seeds = [episode_seed(seed, index, k) for k in range(cell.episodes)]
+        if episode_seeds is not None and cell.key in episode_seeds:
+            seeds = list(episode_seeds[cell.key])
         jobs.append(CellJob(cell, seeds, obs_mode, {task: str(policies[task].path) for task in needed}))
 
     cells = []
     with _one_torch_thread(), Runner(workers, hooks) as runner:
-        for index, (job, episodes) in enumerate(zip(jobs, runner.run_all(jobs, on_step), strict=True)):
+        for position, (job, episodes) in enumerate(zip(jobs, runner.run_all(jobs, on_step), strict=True)):
             cell = job.cell
             values: dict[str, list[float]] = {}
             for ep in episodes:
@@ -87,8 +96,8 @@ def evaluate(
                     values.setdefault(name, []).append(float(value))
             record = CellResult.for_cell(
                 cell,
-                aggregate(dict(values), seed + index),
-                morphology=morphologies[index],
+                aggregate(dict(values), seed + indices[position]),
+                morphology=morphologies[position],
                 flagged=[{"seed": ep["seed"], "flags": ep["flags"]} for ep in episodes if ep["flags"]],
                 per_episode=[
                     {

@@ -93,7 +93,7 @@ def reproduce(path: Path, workers: int | None = None) -> Reproduction:
         suite = quick(suite)
     by_key = {c.key: c for c in suite.cells}
     cells = []
-    for recorded in results.cells:  # in the file's order: episode seeds follow the cell's index
+    for recorded in results.cells:  # the recorded episode seeds are replayed, however they were derived
         if recorded.key not in by_key or not recorded.per_episode:
             raise ResultsError(f"{path}: cell {recorded.key!r} is not one of suite {suite.name!r} with episodes")
         cell = replace(by_key[recorded.key], episodes=recorded.episodes, steps=recorded.steps)
@@ -108,7 +108,8 @@ def reproduce(path: Path, workers: int | None = None) -> Reproduction:
             raise PolicyError(f"{entry.path} is not the policy {path} was made with (SHA-256 differs)")
         policies[task] = policy
     chosen = replace(suite, cells=tuple(cells))
-    new = evaluate(chosen, policies, seed=results.seed, workers=workers, quick=results.quick)
+    seeds = {c.key: [int(e["seed"]) for e in c.per_episode] for c in results.cells}
+    new = evaluate(chosen, policies, seed=results.seed, workers=workers, quick=results.quick, episode_seeds=seeds)
     checks = []
     for old_cell, new_cell in zip(results.cells, new.cells, strict=True):
         old_eps, new_eps = old_cell.per_episode, new_cell.per_episode
