@@ -41,9 +41,12 @@ def reproduce_cmd(
         report = reproduce(results, workers)
     except (ResultsError, PolicyError) as err:
         raise UserError(str(err)) from None
-    table = Table(title=f"reproduce {results.name}", box=box.SIMPLE_HEAD)
-    for col in ("cell", "metric", "committed (95 % CI)", "re-run", "inside", "p", "same"):
-        table.add_column(col, justify="left" if col in ("cell", "metric") else "right", overflow="fold")
+    table = Table(title=f"reproduce {results.name}", box=box.SIMPLE_HEAD, pad_edge=False, padding=0)
+    table.add_column("cell", overflow="fold", min_width=17, max_width=22)  # the table fits 80 columns
+    table.add_column("metric", no_wrap=True)
+    table.add_column("committed [95 % CI]", justify="right", no_wrap=True)
+    for col in ("re-run", "in CI", "Welch p"):  # per-metric bit-identity: the summary line and --out
+        table.add_column(col, justify="right", no_wrap=True)
     for c in report.checks:
         table.add_row(
             c.cell,
@@ -52,7 +55,6 @@ def reproduce_cmd(
             f"{c.new_mean:.3g}",
             "yes" if c.inside else "NO",
             "-" if c.p_value is None else f"{c.p_value:.2f}",
-            "yes" if c.identical else "no",
         )
     console = Console()
     console.print(table)
