@@ -16,17 +16,17 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt, ValidationError
+from pydantic import Field, ValidationError
 
 from tensegrity_bench.atomic import atomic_path
 from tensegrity_bench.generator.spec import MAX_BARS, MIN_BARS
 from tensegrity_bench.validation import problem, strict_dataclass
 
-# Field types of the training configs: config.json is read back through them (config_from_json).
+# Field types of the training configs beside pydantic's PositiveInt & co.: config.json is read back
+# through them (config_from_json).
 Bars = Annotated[int, Field(ge=MIN_BARS, le=MAX_BARS)]
 Layers = Annotated[int, Field(ge=1, le=3)]
 Fraction = Annotated[float, Field(ge=0, le=1)]
-__all__ = ["Bars", "Fraction", "Layers", "NonNegativeFloat", "NonNegativeInt", "PositiveFloat", "PositiveInt"]
 
 CURVE_FIELDS = (
     "step",

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from pydantic import NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
 from torch import nn
 from torch.nn import functional as F
 
@@ -24,15 +25,7 @@ from tensegrity_bench.baselines import rundir
 from tensegrity_bench.baselines.graph_batch import GraphFeaturizer
 from tensegrity_bench.baselines.networks import GraphActor, GraphPlan, MLPActor, TwinCritic
 from tensegrity_bench.baselines.replay import ReplayBuffer
-from tensegrity_bench.baselines.rundir import (
-    Bars,
-    Fraction,
-    Layers,
-    NonNegativeFloat,
-    NonNegativeInt,
-    PositiveFloat,
-    PositiveInt,
-)
+from tensegrity_bench.baselines.rundir import Bars, Fraction, Layers
 from tensegrity_bench.envs import make
 from tensegrity_bench.policy import PolicyMeta, save_policy, torchscript
 

@@ -24,17 +24,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+from pydantic import NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
 
 from tensegrity_bench import __version__
 from tensegrity_bench.baselines import rundir
-from tensegrity_bench.baselines.rundir import (
-    Bars,
-    Fraction,
-    NonNegativeFloat,
-    NonNegativeInt,
-    PositiveFloat,
-    PositiveInt,
-)
+from tensegrity_bench.baselines.rundir import Bars, Fraction
 from tensegrity_bench.baselines.sac import _episode_seed
 from tensegrity_bench.envs import make
 from tensegrity_bench.policy import Policy, export_sb3

@@ -35,7 +35,7 @@ DRIFT_WINDOW = 1.0  # s
 RELAX_CHUNK = 5  # physics steps between kinetic-energy checks while settling
 QPOS_DECIMALS = 6  # keyframe qpos precision in the MJCF, also applied before it is stored
 # Gravity sag: the largest relative change of an end-cap distance from the form-found shape to the
-# settled home pose. The committed v1 models sag 2-23 %, v0's 8-12 bars 31-42 %.
+# settled home pose. The committed v1 models sag 1.9-23 %, v0's 8-12 bars 31-42 %.
 SAG_WARN = 0.3  # above: SagWarning with the figure
 SAG_LIMIT = 0.5  # above: GenerationError (the robot on the floor is no longer the prism that was form-found)
 

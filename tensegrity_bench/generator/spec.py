@@ -4,7 +4,9 @@ Every physical parameter of a generated robot lives in one TOML file (the paper'
 :class:`PrismSpec` is that file's ``[prism]`` table, checked field by field, with per-call overrides
 (``tbench generate --set prestress=150``) applied on top. The field types and ranges are pydantic's
 (strict: a TOML ``true`` is not 1, a string is not a number); the relations between fields are
-checked after them. Every problem is a :class:`SpecError` with one line naming the field.
+checked after them. ``load_spec``, ``spec_from_dict`` and ``PrismSpec.replace`` raise a
+:class:`SpecError` with one line naming the field (``PrismSpec(...)`` itself raises pydantic's
+``ValidationError``, also a ValueError).
 """
 
 from __future__ import annotations
