@@ -25,3 +25,8 @@ for task in tracking turn-ccw turn-cw; do
   plot "grid_curves_${task//-/_}.png" curves $runs/{g-sac-2,m-sac,td3,ppo}-$task-3bar-s0-300k
 done
 plot grid_nominal_s0.png nominal results/v1/nominal-{g-sac-2,m-sac,td3,ppo}-3bar-s0-300k.json
+# Zero-shot transfer of the 3-bar G-SAC-2 tracking policy to 4 and 5 bars (Fig. 7), and the
+# composed trajectories of the seed-0 primitives (Fig. 6).
+plot grid_cross_morphology_g_sac_2_s0.png cross-morphology results/v1/cross-morphology-g-sac-2-3bar-s0-300k.json
+plot grid_trajectory_m_sac_s0.png trajectory results/v1/trajectory-m-sac-3bar-s0-300k.json
+plot grid_trajectory_g_sac_2_s0.png trajectory results/v1/trajectory-g-sac-2-3bar-s0-300k.json
