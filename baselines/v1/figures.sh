@@ -30,3 +30,7 @@ plot grid_nominal_s0.png nominal results/v1/nominal-{g-sac-2,m-sac,td3,ppo}-3bar
 plot grid_cross_morphology_g_sac_2_s0.png cross-morphology results/v1/cross-morphology-g-sac-2-3bar-s0-300k.json
 plot grid_trajectory_m_sac_s0.png trajectory results/v1/trajectory-m-sac-3bar-s0-300k.json
 plot grid_trajectory_g_sac_2_s0.png trajectory results/v1/trajectory-g-sac-2-3bar-s0-300k.json
+# Robustness per perturbation family and level (Fig. 8): M-SAC's seed-0 primitives, G-SAC-2's beside them
+# once they land.
+plot grid_robustness_m_sac_s0.png robustness results/v1/robustness-m-sac-3bar-s0-300k.json
+plot grid_robustness_s0.png robustness results/v1/robustness-{g-sac-2,m-sac}-3bar-s0-300k.json
