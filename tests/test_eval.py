@@ -327,8 +327,11 @@ def test_reproduce_reruns_a_results_file_and_refuses_another_policy(
     assert {c.metric for c in report.checks} == {"yaw_rate_deg_s", "com_drift", "return"}
     report_path = tmp_path / "report.json"
     capsys.readouterr()
+    monkeypatch.setenv("COLUMNS", "80")
     assert run_cli(["reproduce", str(out), "--workers", "0", "--out", str(report_path)], monkeypatch) == 0
-    assert "3 of 3 cell metrics inside" in capsys.readouterr().out and json.loads(report_path.read_text())["identical"]
+    printed = capsys.readouterr().out
+    assert "3 of 3 cell metrics inside" in printed and json.loads(report_path.read_text())["identical"]
+    assert max(len(line) for line in printed.splitlines()) <= 80 and "Welch p" in printed
     write(tmp_path / "flat.pt", FlatPolicy(scale=0.5))  # the file the results name is not that policy any more
     assert run_cli(["reproduce", str(out)], monkeypatch) == 2
     err = capsys.readouterr().err

@@ -41,21 +41,32 @@ def reproduce_cmd(
         report = reproduce(results, workers)
     except (ResultsError, PolicyError) as err:
         raise UserError(str(err)) from None
+    from tensegrity_bench.cli.evaluate import _cell_label
+
+    cells = {c.key: c for c in report.new_results.cells}
     table = Table(title=f"reproduce {results.name}", box=box.SIMPLE_HEAD, pad_edge=False, padding=0)
-    table.add_column("cell", overflow="fold", min_width=17, max_width=22)  # the table fits 80 columns
+    table.add_column("cell", overflow="fold", max_width=16)  # a section per perturbation family: fits 80 columns
     table.add_column("metric", no_wrap=True)
     table.add_column("committed [95 % CI]", justify="right", no_wrap=True)
     for col in ("re-run", "in CI", "Welch p"):  # per-metric bit-identity: the summary line and --out
         table.add_column(col, justify="right", no_wrap=True)
+    family, previous = None, None
     for c in report.checks:
+        cell = cells[c.cell]
+        if cell.perturbation != family:
+            if family is not None:
+                table.add_section()
+            family = cell.perturbation
+            table.add_row(f"[bold]{family}[/bold]", "", "", "", "", "")
         table.add_row(
-            c.cell,
+            _cell_label(cell) if c.cell != previous else "",
             c.metric,
             f"{c.committed_mean:.3g} [{c.ci_low:.3g}, {c.ci_high:.3g}]",
             f"{c.new_mean:.3g}",
             "yes" if c.inside else "NO",
             "-" if c.p_value is None else f"{c.p_value:.2f}",
         )
+        previous = c.cell
     console = Console()
     console.print(table)
     inside = sum(c.inside for c in report.checks)
