@@ -232,13 +232,12 @@ def save_policy(
         scripted = module
     else:
         module = module.eval()
-        try:
-            with torchscript():
+        with torchscript():
+            try:
                 scripted = torch.jit.script(module)
-        except Exception:
-            if example is None:
-                raise
-            with torchscript():
+            except Exception:
+                if example is None:
+                    raise
                 scripted = torch.jit.trace(module, example)
     out = Path(path)
     with atomic_path(out) as tmp, torchscript():

@@ -166,7 +166,7 @@ def eval_cmd(
         typer.echo(note, err=True)
 
 
-def _cell_label(cell: CellResult) -> str:
+def cell_label(cell: CellResult) -> str:
     """A cell as its table row names it: task, bars, level or waypoint offset (the family is the section)."""
     label = f"{cell.task} {cell.bars}b"
     if cell.level is not None:
@@ -198,7 +198,7 @@ def _print_table(console: Console, results: Results) -> None:
                 mean, low, high = cell.metrics[metric].floats()
                 first = k == 0
                 table.add_row(
-                    _cell_label(cell) if first else "",
+                    cell_label(cell) if first else "",
                     metric,
                     f"{mean:.3g} [{low:.3g}, {high:.3g}]",
                     f"{cell.episodes} ({len(cell.flagged)})" if first else "",

@@ -41,7 +41,7 @@ def reproduce_cmd(
         report = reproduce(results, workers)
     except (ResultsError, PolicyError) as err:
         raise UserError(str(err)) from None
-    from tensegrity_bench.cli.evaluate import _cell_label
+    from tensegrity_bench.cli.evaluate import cell_label
 
     cells = {c.key: c for c in report.new_results.cells}
     table = Table(title=f"reproduce {results.name}", box=box.SIMPLE_HEAD, pad_edge=False, padding=0)
@@ -59,7 +59,7 @@ def reproduce_cmd(
             family = cell.perturbation
             table.add_row(f"[bold]{family}[/bold]", "", "", "", "", "")
         table.add_row(
-            _cell_label(cell) if c.cell != previous else "",
+            cell_label(cell) if c.cell != previous else "",
             c.metric,
             f"{c.committed_mean:.3g} [{c.ci_low:.3g}, {c.ci_high:.3g}]",
             f"{c.new_mean:.3g}",

@@ -192,7 +192,7 @@ def generate(spec: PrismSpec, sag_limit: float = SAG_LIMIT) -> Morphology:
     said = f"the settled robot sags {100 * sag:.1f} % from its form-found shape under gravity"
     if sag > sag_limit:
         raise GenerationError(f"{said} (limit {100 * sag_limit:.0f} %); raise prestress or passive_stiffness")
-    if sag > min(SAG_WARN, sag_limit):
+    if sag > SAG_WARN:  # (at most sag_limit here)
         warnings.warn(f"{said} (warned above {100 * SAG_WARN:.0f} %)", SagWarning, stacklevel=2)
     return morph
 
