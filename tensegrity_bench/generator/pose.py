@@ -35,8 +35,9 @@ def resting_faces(nodes: np.ndarray, margin: float = 1e-3) -> list[np.ndarray]:
 
     Coplanar hull triangles are merged. The order is by node ids of the face, so it is the same on
     every machine. The normals are qhull's own plane equations (scipy): trimesh's hull (the same qhull)
-    recomputes them by cross products, 1e-16 away, and the settled rest poses then move by up to
-    2e-5 m, a physics change (measured on the committed v1 3-bar's rest_1 and rest_3 keyframes).
+    recomputes them by cross products, 1e-16 away, and the settled rest poses then move by ~1e-5 m
+    in position and ~2e-5 in quaternion components, a physics change (measured on the committed v1
+    3-bar's rest_1 and rest_3 keyframes).
     """
     hull = ConvexHull(nodes)
     com = nodes.mean(axis=0)
