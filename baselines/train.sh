@@ -1,6 +1,7 @@
 # Sourced by baselines/v1/*.sh: `train_run NAME ARGS...` trains runs/v1/NAME with `tbench train ARGS
-# --steps $STEPS --threads $THREADS` unless it has finished (policy.pt: skipped) or was killed
-# (checkpoint: resumed with --resume), then copies config.json, curve.csv, policy.pt and any
+# --steps $STEPS --threads $THREADS` unless it has finished (runs/v1/NAME/policy.pt, or the committed
+# copy baselines/v1/runs/NAME/policy.pt on a fresh clone: skipped) or was killed (checkpoint: resumed
+# with --resume), then copies config.json, curve.csv, policy.pt and any
 # snapshots to baselines/v1/runs/NAME/ (the committed copy). Runs whose NAME does not match the
 # shell pattern $ONLY are skipped, not deleted. $RESUME_ARGS go to every --resume (a new --steps).
 train_run() {
@@ -8,7 +9,9 @@ train_run() {
   local dir=runs/v1/$name keep=baselines/v1/runs/$name
   # shellcheck disable=SC2053  # $ONLY is a pattern on purpose
   [[ $name == $ONLY ]] || return 0
-  if [ -f "$dir/policy.pt" ]; then
+  if [ ! -f "$dir/policy.pt" ] && [ -f "$keep/policy.pt" ]; then
+    echo "done:      $name (committed)"; return 0
+  elif [ -f "$dir/policy.pt" ]; then
     echo "done:      $name"
   elif [ -f "$dir/checkpoint/state.pt" ]; then
     # shellcheck disable=SC2086  # RESUME_ARGS are words on purpose
