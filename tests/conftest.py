@@ -6,6 +6,7 @@ import functools
 import os
 import tempfile
 
+import numpy as np
 import pytest
 
 from tensegrity_bench.generator.build import Morphology, generate
@@ -17,6 +18,15 @@ EXPECTED_WARNINGS = (
     # Gymnasium, whenever an older id is made: the tests make the v0 ids on purpose.
     "ignore:.*is out of date. You should consider upgrading to version:DeprecationWarning",
 )
+
+
+# Which of the two numerics classes seen so far this machine is in. The committed models' settled
+# poses and the recorded episodes that tests compare bit for bit were made on machines with AVX-512,
+# where numpy runs its AVX512_SKX loops; on AVX2-only machines the same code on the same inputs
+# differs in the last bits, which a settling simulation or a 200-step episode amplifies (checked on a
+# 2-core AMD EPYC with AVX2 only: the pre-v1 code and this one agree there bit for bit, and both
+# differ from the AVX-512 recordings). Reproducibility is bit-exact within a class only.
+AVX512 = bool(np._core._multiarray_umath.__cpu_features__.get("AVX512_SKX"))
 
 
 def pytest_configure(config: pytest.Config) -> None:

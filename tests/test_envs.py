@@ -14,6 +14,8 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 import tensegrity_bench  # noqa: F401  (registers the ids)
 from tensegrity_bench.envs import ENV_IDS
 
+from .conftest import AVX512
+
 # The paper's reward constants (Sec. IV-C), written here rather than imported from the code under test.
 LAMBDA_1 = LAMBDA_2 = LAMBDA_TURN = 50.0
 LAMBDA_C = 0.01  # 1/m^2
@@ -285,28 +287,44 @@ def test_v1_heading_is_v0_heading_plus_pi() -> None:
 
 # Final CoM, yaw and return of fixed action sequences, recorded with the code before v1 landed
 # (commit aa48be3): v1 must leave the v0 ids' physics, rewards and resets bit for bit as they were.
-# A fixed command sequence needs no policy forward pass, so this holds on any CPU (to 1e-9).
+# One recording per numerics class (conftest.AVX512): the AVX-512 one on the machines of that
+# commit, the AVX2 one on a 2-core AMD EPYC with AVX2 only (2026-12-20), by aa48be3's code on the
+# committed v0 model (the model this code loads; that commit generated it on the fly).
 V0_REFERENCE = [
-    ("tbench/Tracking-v0", 3, {}, (-0.24052054918116986, 1.0516850885895423, -1.0680688595060674, -106.14000835344768)),
-    ("tbench/TurnCCW-v0", 5, {}, (0.6714291205260694, -0.8444374436565962, 2.520448544006984, -59.308280945865334)),
+    (
+        "tbench/Tracking-v0",
+        3,
+        {},
+        (-0.24052054918116986, 1.0516850885895423, -1.0680688595060674, -106.14000835344768),
+        (-0.13826028611976626, 1.1411342178083497, -1.0706644476551113, -87.2500666845878),
+    ),
+    (
+        "tbench/TurnCCW-v0",
+        5,
+        {},
+        (0.6714291205260694, -0.8444374436565962, 2.520448544006984, -59.308280945865334),
+        (0.6178722235147901, -0.9692972326278124, 2.517852955857962, -67.18145553794405),
+    ),
     (
         "tbench/TurnCW-v0",
         7,
         {"obs_mode": "graph"},
         (0.35663262691133835, -0.23684705551508067, 2.7911213428556856, -11.075598009930246),
+        (0.3021055712269899, -0.27440502710290976, 3.268156970875556, -10.716760389258082),
     ),
     (
         "tbench/Tracking-v0",
         11,
         {"perturbations": [("slope", 10.0), ("dynamic_stiffness", (0.4, 1.0))]},
         (0.5268500834149984, -0.1054153469338911, -3.079029464321397, -55.31818297092214),
+        (-0.5085030243724633, -0.2063116416775534, -2.5627767238379837, 24.817995267608858),
     ),
 ]
 
 
-@pytest.mark.parametrize(("env_id", "seed", "kwargs", "expected"), V0_REFERENCE)
+@pytest.mark.parametrize(("env_id", "seed", "kwargs", "avx512", "avx2"), V0_REFERENCE)
 def test_v0_ids_reproduce_the_episodes_recorded_before_v1(
-    env_id: str, seed: int, kwargs: dict, expected: tuple
+    env_id: str, seed: int, kwargs: dict, avx512: tuple, avx2: tuple
 ) -> None:
     env = gym.make(env_id, bars=3, **kwargs)
     _, info = env.reset(seed=seed)
@@ -315,7 +333,7 @@ def test_v0_ids_reproduce_the_episodes_recorded_before_v1(
         _, reward, _, _, info = env.step(np.sin(0.05 * k + np.arange(6)).astype(np.float32))
         ret += reward
     got = (*info["com_xy"], info["yaw"], ret)
-    assert got == pytest.approx(expected, rel=1e-9, abs=1e-9)
+    assert got == pytest.approx(avx512 if AVX512 else avx2, rel=1e-9, abs=1e-9)
     env.close()
 
 

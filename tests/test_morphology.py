@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import mujoco
@@ -22,7 +23,7 @@ from tensegrity_bench.generator.build import (
 from tensegrity_bench.generator.formfind import min_rod_clearance
 from tensegrity_bench.generator.spec import load_spec
 
-from .conftest import morphology
+from .conftest import AVX512, morphology
 from .test_cli import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -161,9 +162,29 @@ def test_committed_morphologies_match_the_generator(bars: int, physics: str) -> 
     files = morphology_files(morphology(bars, physics), preview=False)
     for name, data in files.items():
         committed = folder / name
-        assert committed.read_bytes() == data, f"{committed} is stale: run `make morphologies`"
+        if AVX512 or not name.endswith(".xml"):
+            assert committed.read_bytes() == data, f"{committed} is stale: run `make morphologies`"
+        else:  # the other numerics class (conftest.AVX512) settles the keyframes to other last digits
+            _assert_same_but_keyframes(committed.read_text(), data.decode(), committed)
     assert (folder / f"prism{bars}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     json.loads((folder / f"prism{bars}.graph.json").read_text())
+
+
+NUMBER = re.compile(r"-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?")
+KEYFRAME_TOLERANCE = 0.05  # settled poses (m, quaternion units): 0.0165 the largest gap seen (v0 prism5)
+
+
+def _assert_same_but_keyframes(committed: str, generated: str, path: Path) -> None:
+    """Every line equal, except `<key>` lines: same text around numbers within KEYFRAME_TOLERANCE."""
+    old, new = committed.splitlines(), generated.splitlines()
+    assert len(old) == len(new), f"{path} is stale: run `make morphologies`"
+    for a, b in zip(old, new, strict=True):
+        if a == b:
+            continue
+        assert a.lstrip().startswith("<key "), f"{path} is stale outside its keyframes: {b.strip()[:60]}"
+        assert NUMBER.split(a) == NUMBER.split(b), f"{path}: a keyframe changed shape: {b.strip()[:60]}"
+        gap = np.abs(np.array(NUMBER.findall(a), float) - np.array(NUMBER.findall(b), float)).max()
+        assert gap <= KEYFRAME_TOLERANCE, f"{path}: a keyframe moved by {gap:.3g}: {b.strip()[:60]}"
 
 
 def test_v1_cable_sites_sit_on_the_cap_surface_facing_the_other_end() -> None:
@@ -198,7 +219,8 @@ def test_a_generated_file_pair_loads_as_an_env_and_names_its_digest(tmp_path: Pa
         (tmp_path / name).write_bytes(data)
     env = gym.make("tbench/Tracking-v1", morphology=tmp_path / "prism4.xml").unwrapped
     assert env.bars == 4 and env.morphology.source == str(tmp_path / "prism4.xml")
-    assert env.morphology.digest == load_morphology(4).digest  # the same model as bars=4 loads
+    if AVX512:  # elsewhere the generated keyframes differ in their last digits (conftest.AVX512)
+        assert env.morphology.digest == load_morphology(4).digest  # the same model as bars=4 loads
     assert load_morphology(4).source == "morphologies/prism4.xml"  # the committed files
     with pytest.raises(ValueError, match="bars=3 but morphology"):
         gym.make("tbench/Tracking-v1", bars=3, morphology=tmp_path / "prism4.xml")
