@@ -9,10 +9,10 @@ train_run() {
   local dir=runs/v1/$name keep=baselines/v1/runs/$name
   # shellcheck disable=SC2053  # $ONLY is a pattern on purpose
   [[ $name == $ONLY ]] || return 0
-  if [ ! -f "$dir/policy.pt" ] && [ -f "$keep/policy.pt" ]; then
-    echo "done:      $name (committed)"; return 0
-  elif [ -f "$dir/policy.pt" ]; then
+  if [ -f "$dir/policy.pt" ]; then
     echo "done:      $name"
+  elif [ -f "$keep/policy.pt" ]; then
+    echo "done:      $name (committed)"; return 0
   elif [ -f "$dir/checkpoint/state.pt" ]; then
     # shellcheck disable=SC2086  # RESUME_ARGS are words on purpose
     echo "resume:    $name"; "$TBENCH" train --resume "$dir" --threads "$THREADS" ${RESUME_ARGS:-}

@@ -6,7 +6,6 @@ import functools
 import os
 import tempfile
 
-import numpy as np
 import pytest
 
 from tensegrity_bench.generator.build import Morphology, generate
@@ -26,7 +25,11 @@ EXPECTED_WARNINGS = (
 # differs in the last bits, which a settling simulation or a 200-step episode amplifies (checked on a
 # 2-core AMD EPYC with AVX2 only: the pre-v1 code and this one agree there bit for bit, and both
 # differ from the AVX-512 recordings). Reproducibility is bit-exact within a class only.
-AVX512 = bool(np._core._multiarray_umath.__cpu_features__.get("AVX512_SKX"))
+try:
+    from numpy._core._multiarray_umath import __cpu_features__ as CPU_FEATURES
+except ImportError:  # numpy < 2 names the module numpy.core
+    from numpy.core._multiarray_umath import __cpu_features__ as CPU_FEATURES
+AVX512 = bool(CPU_FEATURES.get("AVX512_SKX"))
 
 
 def pytest_configure(config: pytest.Config) -> None:

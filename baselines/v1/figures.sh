@@ -19,8 +19,9 @@ plot probes_turn_cw.png curves $runs/{m-sac,g-sac-2}-turn-cw-3bar-s0
 plot probes_turn_ccw_noalive.png curves $runs/g-sac-2-turn-ccw-noalive-3bar-s0
 
 # The v1 reference grid (300k env steps): learning curves per primitive, vs steps and wall-clock
-# (paper Fig. 4; every seed landed so far, an algo's seeds pooled into their mean and min-max band), and the
-# nominal suite's tracking dispersion and yaw rates of every algorithm's seed-0 policies (Fig. 5).
+# (paper Fig. 4; every seed landed so far, an algo's seeds pooled into their mean and min-max
+# band), and the nominal suite's tracking dispersion and yaw rates of every algorithm's seed-0
+# policies (Fig. 5).
 for task in tracking turn-ccw turn-cw; do
   # shellcheck disable=SC2046  # word-split on purpose: one run directory per landed seed
   plot "grid_curves_${task//-/_}.png" curves $(landed $runs/{g-sac-2,m-sac,td3,ppo}-$task-3bar-s[0-9]-300k)
