@@ -263,10 +263,13 @@ def export_sb3(
 
     ``version`` is the task version and ``morphology`` the digest of the model it was trained on.
     """
-    policy = model.policy.to("cpu").eval()
+    policy, device = model.policy, model.policy.device
     dim = int(np.prod(model.observation_space.shape))
     example = torch.zeros(2, dim)
     meta = PolicyMeta("flat", task, bars, type(model).__name__.lower(), name, version=version, morphology=morphology)
-    with torch.no_grad(), torchscript():
-        traced = torch.jit.trace(_SB3Deterministic(policy), example, check_trace=False)
-    return save_policy(traced, path, meta)
+    try:  # traced and saved on the CPU, then back where the model trains (SB3 policies refuse deepcopy)
+        with torch.no_grad(), torchscript():
+            traced = torch.jit.trace(_SB3Deterministic(policy.to("cpu").eval()), example, check_trace=False)
+        return save_policy(traced, path, meta)
+    finally:
+        policy.to(device)

@@ -400,6 +400,8 @@ def test_export_helpers_for_sb3_and_plain_modules(tmp_path: Path) -> None:
         (["--steps", "0"], "--steps must be >= 1"),
         (["--threads", "0"], "--threads must be >= 1"),
         (["--snapshot-every", "-1"], "--snapshot-every must be >= 0"),
+        (["--device", "tpu"], "--device must be cpu, cuda or cuda:N, got 'tpu'"),
+        (["--device", "cuda:x"], "--device must be cpu, cuda or cuda:N, got 'cuda:x'"),
         (["--resume", "/nonexistent/run"], "no such directory"),
     ],
 )
@@ -475,3 +477,39 @@ def test_a_ppo_checkpoint_from_before_exact_resume_is_refused_in_one_line(monkey
     err = capsys.readouterr().err
     assert "predates exact PPO/TD3 resume" in err and err.count("\n") == 1
     assert (run / "config.json").read_text() == before
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="the error is for machines without CUDA")
+def test_device_cuda_without_a_gpu_is_a_one_line_error(monkeypatch, capsys, tmp_path: Path) -> None:
+    assert run_cli(["train", "--device", "cuda", "--out", str(tmp_path / "r")], monkeypatch) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --device cuda: no CUDA device here") and err.count("\n") == 1
+    assert not (tmp_path / "r").exists()
+    run = tmp_path / "gpu-run"  # a run started on a GPU machine, resumed on this one
+    rundir.write_config(run, SACConfig(algo="m-sac", steps=600, device="cuda"))
+    (run / "checkpoint").mkdir()
+    torch.save({"step": 300}, run / "checkpoint" / "state.pt")
+    before = (run / "config.json").read_text()
+    assert run_cli(["train", "--resume", str(run)], monkeypatch) == 2
+    err = capsys.readouterr().err
+    assert "no CUDA device here" in err and "(--device moves the run)" in err and err.count("\n") == 1
+    assert (run / "config.json").read_text() == before
+
+
+def test_device_moves_the_graph_with_the_networks_and_keeps_checkpoints_as_they_were() -> None:
+    """The graph and its plan move with ``.to(device)`` (the meta device stands in for a GPU here),
+    and, being non-persistent buffers, are not in the state dicts that checkpoints hold."""
+    env = gym.make("tbench/Tracking-v1", bars=3)
+    agent = SACAgent(SACConfig(algo="g-sac", threads=1), env)
+    assert agent.device == torch.device("cpu") and agent.log_alpha.device.type == "cpu"
+    assert sorted(agent.actor.state_dict()) == sorted(
+        [f"actor.{k}" for k in agent.actor.actor.state_dict()] + ["featurize.edge_index", "featurize.onehot"]
+    )
+    moved = agent.actor.to("meta")
+    plan = moved.plan
+    graph = (moved.edge_index, moved.active_edges, plan.order, plan.sender, plan.head_src, plan.head_edges)
+    assert all(t.is_meta for t in graph) and plan.k == 4
+    assert (
+        SACConfig().device == "cpu"
+        and rundir.config_from_json(Path("old"), {"algo": "g-sac"}, SACConfig).device == "cpu"
+    )

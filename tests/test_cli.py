@@ -161,9 +161,11 @@ def test_bench_prints_every_figure(monkeypatch: pytest.MonkeyPatch, capsys) -> N
     ratios = ("gsac2_vs_sb3_sac", "msac_vs_sb3_sac", "gsac2_vs_unfused", "gsac2_update_vs_floor")
     assert all(out[k] > 0 for k in (*keys, *ratios, "sb3_sac_steps_per_s", "inference_p50_us", "inference_onnx_p50_us"))
     assert out["gsac2_update_matmuls"] > 0 and 0.5 < out["gsac2_update_matmul_gflop"] < 1.2  # 0.84 at paper sizes
-    assert out["machine"]["cores"] >= 1 and out["machine"]["cpu"]
+    assert out["machine"]["cores"] >= 1 and out["machine"]["cpu"] and out["device"] == "cpu"
     assert run_cli(["bench", "--steps", "0"], monkeypatch) == 2
     assert "--steps and --threads must be >= 1" in capsys.readouterr().err
+    assert run_cli(["bench", "--device", "tpu"], monkeypatch) == 2
+    assert "--device must be cpu, cuda or cuda:N, got 'tpu'" in capsys.readouterr().err
 
 
 def test_bench_eval_prints_a_ratio(monkeypatch: pytest.MonkeyPatch, capsys) -> None:

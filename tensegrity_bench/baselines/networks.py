@@ -85,8 +85,11 @@ class MessageLayer(nn.Module):
         return F.relu(F.linear(v, u_v, bias) + messages)
 
 
-class GraphPlan:
+class GraphPlan(nn.Module):
     """The static graph arranged for the fast path: edges sorted by receiver, uniform in-degree k.
+
+    A module of non-persistent buffers, so ``.to(device)`` moves it with the actor that owns it and
+    state dicts (checkpoints) do not hold it.
 
     Attributes:
         order: edge ids sorted by receiver (stable), applied to the edge features.
@@ -95,17 +98,30 @@ class GraphPlan:
         head_src, head_dst: end nodes of each actuator's active edge; head_edges: its edge id.
     """
 
+    order: torch.Tensor
+    sender: torch.Tensor
+    head_src: torch.Tensor
+    head_dst: torch.Tensor
+    head_edges: torch.Tensor
+
     def __init__(self, edge_index: torch.Tensor, active: torch.Tensor) -> None:
+        super().__init__()
         src, dst = edge_index[0].long(), edge_index[1].long()
         n = int(edge_index.max()) + 1
         counts = torch.bincount(dst, minlength=n)
         if not bool((counts == counts[0]).all()):
             raise ValueError("the fast graph actor needs every node to have the same in-degree")
         self.k = int(counts[0])
-        self.order = torch.argsort(dst, stable=True)
-        self.sender = src.index_select(0, self.order)
-        self.head_src, self.head_dst = src.index_select(0, active), dst.index_select(0, active)
-        self.head_edges = active.long()
+        order = torch.argsort(dst, stable=True)
+        buffers = {
+            "order": order,
+            "sender": src.index_select(0, order),
+            "head_src": src.index_select(0, active),
+            "head_dst": dst.index_select(0, active),
+            "head_edges": active.long(),
+        }
+        for name, value in buffers.items():
+            self.register_buffer(name, value, persistent=False)
 
 
 class GraphActor(nn.Module):

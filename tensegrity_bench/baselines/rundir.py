@@ -95,7 +95,7 @@ def checkpoint_step(run: Path) -> int:
     if not path.is_file():
         raise RunDirError(f"--resume {run}: no checkpoint yet; start it again with --out")
     try:
-        return int(torch.load(path, weights_only=False)["step"])
+        return int(torch.load(path, weights_only=False, map_location="cpu")["step"])
     except Exception as err:  # a truncated or foreign file: pickle, zip and key errors alike
         raise RunDirError(f"--resume {run}: checkpoint/state.pt is unreadable ({type(err).__name__})") from None
 

@@ -7,6 +7,7 @@ checkpoints and resume, and the export to a policy file. Shared pieces live in t
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable
@@ -21,6 +22,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from tensegrity_bench import __version__
+from tensegrity_bench.baselines import device as devices
 from tensegrity_bench.baselines import rundir
 from tensegrity_bench.baselines.graph_batch import GraphFeaturizer
 from tensegrity_bench.baselines.networks import GraphActor, GraphPlan, MLPActor, TwinCritic
@@ -57,18 +59,23 @@ class SACConfig:
     checkpoint_minutes: NonNegativeFloat = 5.0  # wall-clock minutes between checkpoints
     snapshot_every: NonNegativeInt = 0  # env steps between policy snapshots (snapshots/policy-STEP.pt); 0: none
     threads: PositiveInt = 2  # torch threads
+    device: str = "cpu"  # where the networks train: cpu or cuda[:N] (config.json files before it lack it: cpu)
     tbench_version: str = field(default=__version__)
 
 
 class GraphPolicyNet(nn.Module):
     """Flat observation -> (mu, log sigma) through the graph featurizer and the fast GNN actor."""
 
+    edge_index: torch.Tensor
+    active_edges: torch.Tensor
+
     def __init__(self, actor: GraphActor, env: Any) -> None:
         super().__init__()
         base = env.unwrapped
         self.actor = actor
-        self.edge_index = torch.as_tensor(base.edge_index)
-        self.active_edges = torch.as_tensor(base.active_edges)
+        # buffers, so .to(device) moves the graph too; not persistent, so state dicts stay the actor's
+        self.register_buffer("edge_index", torch.as_tensor(base.edge_index), persistent=False)
+        self.register_buffer("active_edges", torch.as_tensor(base.active_edges), persistent=False)
         self.featurize = GraphFeaturizer(torch.as_tensor(base.edge_index), torch.as_tensor(base.edge_type))
         self.plan = GraphPlan(torch.as_tensor(base.edge_index), torch.as_tensor(base.active_edges))
 
@@ -94,7 +101,11 @@ class SACAgent:
         self.critic_target = TwinCritic(obs_dim, act_dim, config.hidden)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
-        self.log_alpha = torch.zeros(1, requires_grad=True)
+        # Built on the CPU (the same initial weights from the same seed on any device), then moved.
+        self.device = torch.device(config.device)
+        for net in (self.actor, self.critic, self.critic_target):
+            net.to(self.device)
+        self.log_alpha = torch.zeros(1, device=self.device, requires_grad=True)
         self.target_entropy = -float(act_dim)  # paper Table I: -|A|
         self.opt_pi = torch.optim.Adam(self.actor.parameters(), lr=config.lr, fused=True)
         self.opt_q = torch.optim.Adam(self.critic.parameters(), lr=config.lr, fused=True)
@@ -104,20 +115,28 @@ class SACAgent:
         self._policy_module: torch.jit.ScriptModule | None = None
 
     def policy_module(self) -> torch.jit.ScriptModule:
-        """The policy-file module (deterministic tanh(mu)), scripted once and sharing the actor's parameters.
+        """The policy-file module (deterministic tanh(mu)) on the CPU, scripted once.
 
         Training scripts it before the first step, so a module that cannot be scripted fails at once and
-        edits to the source during a long run cannot break the export at its end.
+        edits to the source during a long run cannot break the export at its end. On the CPU it shares
+        the actor's parameters; on another device each call scripts a CPU copy of them.
         """
         if self._policy_module is None:
             with torchscript():
                 self._policy_module = torch.jit.script(self.policy_nn().eval())
+        if self.device.type != "cpu":
+            with torchscript():
+                return torch.jit.script(self.policy_nn().eval())
         return self._policy_module
 
     def policy_nn(self) -> nn.Module:
-        """The policy-file module as plain PyTorch (for exporters that trace Python), sharing the parameters."""
+        """The policy-file module as plain PyTorch (for exporters that trace Python), on the CPU.
+
+        It shares the actor's parameters on the CPU and holds a copy of them on another device.
+        """
         actor: Any = self.actor
-        return ExportedGraphPolicy(actor.actor) if self.config.algo == "g-sac" else ExportedFlatPolicy(actor)
+        module = ExportedGraphPolicy(actor.actor) if self.config.algo == "g-sac" else ExportedFlatPolicy(actor)
+        return module if self.device.type == "cpu" else copy.deepcopy(module).cpu()
 
     def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """tanh-squashed Gaussian action and its log-probability (with the tanh Jacobian)."""
@@ -133,13 +152,14 @@ class SACAgent:
     @torch.no_grad()
     def act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
         """One action for one observation."""
-        x = torch.from_numpy(np.asarray(obs, dtype=np.float32)).unsqueeze(0)
-        if deterministic:
-            return torch.tanh(self.actor(x)[0])[0].numpy()
-        return self.sample(x)[0][0].numpy()
+        x = torch.from_numpy(np.asarray(obs, dtype=np.float32)).unsqueeze(0).to(self.device)
+        action = torch.tanh(self.actor(x)[0])[0] if deterministic else self.sample(x)[0][0]
+        return action.cpu().numpy()
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
         """One gradient step of critic, actor and temperature, then the Polyak update (no .item())."""
+        if self.device.type != "cpu":
+            batch = tuple(t.to(self.device, non_blocking=True) for t in batch)
         obs, action, reward, next_obs, terminated = batch
         cfg = self.config
         alpha = self.log_alpha.detach().exp()
@@ -271,11 +291,12 @@ def train(
     step = episode = 0
     wall_offset = 0.0
     if resume:
-        state = torch.load(run / "checkpoint" / "state.pt", weights_only=False)
+        state = torch.load(run / "checkpoint" / "state.pt", weights_only=False, map_location="cpu")
         agent.load_state_dict(state["agent"])
         buffer.load(run / "checkpoint" / "replay.npz")
         rng.bit_generator.state = state["numpy_rng"]
         torch.set_rng_state(state["torch_rng"])
+        devices.set_rng_state(config.device, state.get("cuda_rng", []))
         step, episode, wall_offset = state["step"], state["episode"], state["wall_time_s"]
     curve = rundir.Curve(run, resume_step=step if resume else None)
     board = rundir.TensorBoard(tensorboard, run.name)
@@ -367,6 +388,7 @@ def _checkpoint(
         "agent": agent.state_dict(),
         "numpy_rng": rng.bit_generator.state,
         "torch_rng": torch.get_rng_state(),
+        "cuda_rng": devices.rng_state(agent.config.device),
         "step": step,
         "episode": episode,
         "wall_time_s": wall_time_s,

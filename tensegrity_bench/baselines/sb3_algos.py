@@ -27,6 +27,7 @@ import torch
 from pydantic import NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
 
 from tensegrity_bench import __version__
+from tensegrity_bench.baselines import device as devices
 from tensegrity_bench.baselines import rundir
 from tensegrity_bench.baselines.rundir import Bars, Fraction
 from tensegrity_bench.baselines.sac import _episode_seed
@@ -58,6 +59,7 @@ class SB3Config:
     checkpoint_minutes: NonNegativeFloat = 5.0
     snapshot_every: NonNegativeInt = 0  # env steps between policy snapshots (snapshots/policy-STEP.pt); 0: none
     threads: PositiveInt = 2
+    device: str = "cpu"  # SB3's device: cpu or cuda[:N] (config.json files before it lack it: cpu)
     tbench_version: str = field(default=__version__)
 
 
@@ -76,6 +78,7 @@ def _make_model(config: SB3Config, env: gym.Env, tensorboard: Path | None = None
         "batch_size": config.batch_size,
         "seed": config.seed,
         "tensorboard_log": _tb_dir(tensorboard),
+        "device": config.device,
     }
     if config.algo == "ppo":
         return PPO("MlpPolicy", env, n_steps=config.n_steps, policy_kwargs={"net_arch": net}, verbose=0, **common)
@@ -112,12 +115,14 @@ def train_sb3(
     ckpt = run / "checkpoint"
     running: dict[str, Any] = {"ep_return": 0.0, "ep_len": 0, "recent": []}
     if resume:
-        model = cls.load(ckpt / "model.zip", env=env, tensorboard_log=_tb_dir(tensorboard), force_reset=False)
+        model = cls.load(
+            ckpt / "model.zip", env=env, tensorboard_log=_tb_dir(tensorboard), force_reset=False, device=config.device
+        )
         if config.algo == "td3":
             model.load_replay_buffer(ckpt / "replay.pkl")
-        state = torch.load(ckpt / "state.pt", weights_only=False)
+        state = torch.load(ckpt / "state.pt", weights_only=False, map_location="cpu")
         done_steps, wall_offset, episode = state["step"], state["wall_time_s"], state["episode"]
-        running = _restore_loop(model, env, state["loop"])
+        running = _restore_loop(model, env, state["loop"], config.device)
     else:
         model = _make_model(config, env, tensorboard)
         done_steps, wall_offset, episode = 0, 0.0, 0
@@ -174,7 +179,7 @@ def train_sb3(
                 self.episode_ended = False
                 now = time.perf_counter()
                 if now - self.last_ckpt > 60 * config.checkpoint_minutes:
-                    loop = _loop_state(self.model, env, self)
+                    loop = _loop_state(self.model, env, self, config.device)
                     _checkpoint(run, self.model, config, step, self.episode, wall_offset + now - start, loop)
                     self.last_ckpt = now
 
@@ -186,7 +191,8 @@ def train_sb3(
         tb_log_name=run.name,
     )
     wall = wall_offset + time.perf_counter() - start
-    _checkpoint(run, model, config, int(model.num_timesteps), recorder.episode, wall, _loop_state(model, env, recorder))
+    loop = _loop_state(model, env, recorder, config.device)
+    _checkpoint(run, model, config, int(model.num_timesteps), recorder.episode, wall, loop)
     env.close()
     eval_env.close()
     policy = export_sb3(model, run / "policy.pt", config.task, config.bars, run.name, config.version, digest)
@@ -209,7 +215,7 @@ def _eval(model: Any, env: gym.Env, seed: int) -> float:
 
 def check_resumable(run: Path) -> None:
     """Refuse (one line) a checkpoint written before exact resume: it lacks SB3's loop state."""
-    state = torch.load(run / "checkpoint" / "state.pt", weights_only=False)
+    state = torch.load(run / "checkpoint" / "state.pt", weights_only=False, map_location="cpu")
     if "loop" not in state:
         raise rundir.RunDirError(
             f"--resume {run}: the checkpoint predates exact PPO/TD3 resume (no loop state); train it again with --out"
@@ -222,7 +228,7 @@ def _time_limit(env: gym.Env) -> gym.wrappers.TimeLimit:
     return env
 
 
-def _loop_state(model: Any, env: Any, recorder: Any) -> dict[str, Any]:
+def _loop_state(model: Any, env: Any, recorder: Any, device: str) -> dict[str, Any]:
     """What SB3's loop holds outside its model file (see module docstring)."""
     return {
         "env": env.unwrapped.get_state(),  # type: ignore[attr-defined]
@@ -231,6 +237,7 @@ def _loop_state(model: Any, env: Any, recorder: Any) -> dict[str, Any]:
         "last_obs": model._last_obs,
         "last_episode_starts": model._last_episode_starts,
         "torch_rng": torch.get_rng_state(),
+        "cuda_rng": devices.rng_state(device),
         "numpy_rng": np.random.get_state(),
         "python_rng": random.getstate(),
         "action_space_rng": model.action_space.np_random.bit_generator.state,
@@ -238,7 +245,7 @@ def _loop_state(model: Any, env: Any, recorder: Any) -> dict[str, Any]:
     }
 
 
-def _restore_loop(model: Any, env: Any, loop: dict[str, Any]) -> dict[str, Any]:
+def _restore_loop(model: Any, env: Any, loop: dict[str, Any], device: str) -> dict[str, Any]:
     """Put SB3's loop back where :func:`_loop_state` found it; returns the curve's running episode."""
     env.reset()  # the wrappers' "reset first" flags; the state below replaces the episode it drew
     env.unwrapped.set_state(loop["env"])  # type: ignore[attr-defined]
@@ -246,6 +253,7 @@ def _restore_loop(model: Any, env: Any, loop: dict[str, Any]) -> dict[str, Any]:
     env.rewards = list(loop["monitor_rewards"])
     model._last_obs, model._last_episode_starts = loop["last_obs"], loop["last_episode_starts"]
     torch.set_rng_state(loop["torch_rng"])
+    devices.set_rng_state(device, loop.get("cuda_rng", []))
     np.random.set_state(loop["numpy_rng"])
     random.setstate(loop["python_rng"])
     model.action_space.np_random.bit_generator.state = loop["action_space_rng"]

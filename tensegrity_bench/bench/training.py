@@ -31,9 +31,11 @@ WARMUP_STEPS = 300
 INFERENCE_SAMPLES = 1000
 
 
-def _sac_steps_per_s(algo: str, steps: int, naive: bool = False, layers: int = 2, fused: bool = True) -> float:
+def _sac_steps_per_s(
+    algo: str, steps: int, naive: bool = False, layers: int = 2, fused: bool = True, device: str = "cpu"
+) -> float:
     env = gym.make(ENV_ID, bars=3)
-    agent = SACAgent(SACConfig(algo=algo, layers=layers), env, naive=naive)
+    agent = SACAgent(SACConfig(algo=algo, layers=layers, device=device), env, naive=naive)
     if algo == "g-sac":
         actor: Any = agent.actor
         actor.actor.fused &= fused
@@ -124,7 +126,7 @@ def _update_floor(steps: int) -> dict[str, float]:
     }
 
 
-def _sb3_sac_steps_per_s(steps: int) -> float:
+def _sb3_sac_steps_per_s(steps: int, device: str = "cpu") -> float:
     from stable_baselines3 import SAC
 
     env = gym.make(ENV_ID, bars=3)
@@ -139,6 +141,7 @@ def _sb3_sac_steps_per_s(steps: int) -> float:
         policy_kwargs={"net_arch": [128, 128]},
         seed=0,
         verbose=0,
+        device=device,
     )
     model.learn(WARMUP_STEPS)
     start = time.perf_counter()
@@ -181,15 +184,19 @@ def _inference_p50_us() -> dict[str, float]:
     return {"inference_p50_us": out["pt"], "inference_onnx_p50_us": out["onnx"]}
 
 
-def measure(steps: int = 500, threads: int = 2) -> dict[str, Any]:
-    """All figures of ``tbench bench`` (keys as in its --json output)."""
+def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str, Any]:
+    """All figures of ``tbench bench`` (keys as in its --json output).
+
+    ``device`` is where the five training sides run (every side on the same one); the matmul floor
+    and the policy-file inference are CPU figures whatever it is.
+    """
     torch.set_num_threads(threads)
     out: dict[str, Any] = {
-        "gsac2_steps_per_s": _sac_steps_per_s("g-sac", steps),
-        "gsac2_unfused_steps_per_s": _sac_steps_per_s("g-sac", steps, fused=False),
-        "gsac2_naive_steps_per_s": _sac_steps_per_s("g-sac", steps, naive=True),
-        "msac_steps_per_s": _sac_steps_per_s("m-sac", steps),
-        "sb3_sac_steps_per_s": _sb3_sac_steps_per_s(steps),
+        "gsac2_steps_per_s": _sac_steps_per_s("g-sac", steps, device=device),
+        "gsac2_unfused_steps_per_s": _sac_steps_per_s("g-sac", steps, fused=False, device=device),
+        "gsac2_naive_steps_per_s": _sac_steps_per_s("g-sac", steps, naive=True, device=device),
+        "msac_steps_per_s": _sac_steps_per_s("m-sac", steps, device=device),
+        "sb3_sac_steps_per_s": _sb3_sac_steps_per_s(steps, device),
     }
     out.update(_update_floor(steps))
     torch.set_num_threads(1)
@@ -199,6 +206,6 @@ def measure(steps: int = 500, threads: int = 2) -> dict[str, Any]:
     out["gsac2_vs_unfused"] = out["gsac2_steps_per_s"] / out["gsac2_unfused_steps_per_s"]
     out["gsac2_vs_sb3_sac"] = out["gsac2_steps_per_s"] / out["sb3_sac_steps_per_s"]
     out["msac_vs_sb3_sac"] = out["msac_steps_per_s"] / out["sb3_sac_steps_per_s"]
-    out["steps"], out["threads"] = steps, threads
+    out["steps"], out["threads"], out["device"] = steps, threads, device
     out["machine"] = machine()
     return out

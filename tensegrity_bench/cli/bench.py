@@ -87,22 +87,32 @@ def bench_env(
 def bench(
     steps: Annotated[int, typer.Option(help="Timed env steps per side (after a 300-step warm-up).")] = 500,
     threads: Annotated[int, typer.Option(help="Torch threads.")] = 2,
+    device: Annotated[
+        str, typer.Option(help="Where the training sides run: cpu or cuda[:N] (floor and inference: the CPU).")
+    ] = "cpu",
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
 ) -> None:
     """Training steps/s of G-SAC-2 (fast vs naive actor) and M-SAC vs SB3 SAC, side by side in this run.
 
     Also one G-SAC-2 update against its matmul floor (the update's own matrix products replayed
-    alone at their shapes) and the policy file's single-observation inference p50.
+    alone at their shapes) and the policy file's single-observation inference p50, both on the CPU.
     """
+    from tensegrity_bench.baselines.device import check_device
     from tensegrity_bench.bench.training import measure
 
     if steps < 1 or threads < 1:
         raise UserError(f"--steps and --threads must be >= 1, got {steps} and {threads}")
-    result = measure(steps, threads)
+    try:
+        device = check_device(device)
+    except ValueError as err:
+        raise UserError(str(err)) from None
+    result = measure(steps, threads, device)
     if as_json:
         typer.echo(json.dumps(result))
         return
-    table = Table(title=f"training speed, 3-bar tracking, batch 128, UTD 1, {threads} threads, {steps} steps each")
+    table = Table(
+        title=f"training speed on {device}, 3-bar tracking, batch 128, UTD 1, {threads} threads, {steps} steps each"
+    )
     table.add_column("figure")
     table.add_column("value", justify="right")
     table.add_column("goal / note", justify="right")

@@ -65,6 +65,12 @@ def train(
         int | None,
         typer.Option(help="Torch threads (default 2; with --resume, the run's own unless given)."),
     ] = None,
+    device: Annotated[
+        str | None,
+        typer.Option(
+            help="Where the networks train: cpu (default) or cuda[:N]; with --resume, the run's own unless given."
+        ),
+    ] = None,
     checkpoint_minutes: Annotated[float, typer.Option(help="Minutes between checkpoints.")] = 5.0,
     tensorboard: Annotated[
         Path | None,
@@ -77,6 +83,7 @@ def train(
 ) -> None:
     """Train a reference baseline: curve.csv, checkpoints every few minutes, policy.pt at the end."""
     from tensegrity_bench.baselines import rundir
+    from tensegrity_bench.baselines.device import check_device
     from tensegrity_bench.baselines.sac import SACConfig
     from tensegrity_bench.baselines.sac import train as train_sac
     from tensegrity_bench.baselines.sb3_algos import SB3Config, check_resumable, train_sb3
@@ -84,6 +91,10 @@ def train(
 
     if threads is not None and threads < 1:
         raise UserError(f"--threads must be >= 1, got {threads}")
+    try:
+        device = None if device is None else check_device(device)
+    except ValueError as err:
+        raise UserError(str(err)) from None
     if snapshot_every is not None and snapshot_every < 0:
         raise UserError(f"--snapshot-every must be >= 0 (0: no snapshots), got {snapshot_every}")
     if tensorboard is not None:
@@ -127,6 +138,14 @@ def train(
             # Threads change speed, not what is learnt; config.json keeps the count the run started with.
             typer.echo(f"resuming with {threads} torch threads (the run started with {config.threads})")
             config = dataclasses.replace(config, threads=threads)
+        if device is not None and device != config.device:
+            # Like threads, config.json keeps the device the run started on; the last bits differ between them.
+            typer.echo(f"resuming on {device} (the run started on {config.device})")
+            config = dataclasses.replace(config, device=device)
+        try:
+            check_device(config.device)
+        except ValueError as err:
+            raise UserError(f"--resume {resume}: {err} (--device moves the run)") from None
     else:
         if algo not in ALGOS:
             raise UserError(f"--algo must be one of {', '.join(ALGOS)}, got {algo!r}")
@@ -170,6 +189,7 @@ def train(
             "checkpoint_minutes": checkpoint_minutes,
             "snapshot_every": snapshot_every,
             **({} if threads is None else {"threads": threads}),  # else the config's default
+            **({} if device is None else {"device": device}),
         }
         config = SACConfig(layers=layers, **common) if algo in ("g-sac", "m-sac") else SB3Config(**common)
         try:
