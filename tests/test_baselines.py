@@ -494,6 +494,8 @@ def test_device_cuda_without_a_gpu_is_a_one_line_error(monkeypatch, capsys, tmp_
     err = capsys.readouterr().err
     assert "no CUDA device here" in err and "(--device moves the run)" in err and err.count("\n") == 1
     assert (run / "config.json").read_text() == before
+    assert run_cli(["train", "--resume", str(run), "--steps", "900"], monkeypatch) == 2  # a new budget too
+    assert "no CUDA device here" in capsys.readouterr().err and (run / "config.json").read_text() == before
 
 
 def test_device_moves_the_graph_with_the_networks_and_keeps_checkpoints_as_they_were() -> None:

@@ -129,6 +129,11 @@ def train(
                 f"--resume {resume}: its task {config.task!r} is not registered (a plugin's task needs the plugin:"
                 " install it, or set TBENCH_PLUGINS)"
             )
+        if device is None:  # before config.json is rewritten below: a refused resume changes nothing
+            try:
+                check_device(config.device)
+            except ValueError as err:
+                raise UserError(f"--resume {resume}: {err} (--device moves the run)") from None
         if changes:
             if "steps" in changes:
                 typer.echo(f"extending {resume} from {config.steps} to {steps} env steps (checkpoint at {done})")
@@ -142,10 +147,6 @@ def train(
             # Like threads, config.json keeps the device the run started on; the last bits differ between them.
             typer.echo(f"resuming on {device} (the run started on {config.device})")
             config = dataclasses.replace(config, device=device)
-        try:
-            check_device(config.device)
-        except ValueError as err:
-            raise UserError(f"--resume {resume}: {err} (--device moves the run)") from None
     else:
         if algo not in ALGOS:
             raise UserError(f"--algo must be one of {', '.join(ALGOS)}, got {algo!r}")
