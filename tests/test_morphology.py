@@ -265,3 +265,33 @@ def test_the_old_import_path_is_the_same_loader() -> None:
 
     assert old.load_morphology is new.load_morphology and old.MorphologyError is new.MorphologyError
     assert set(old.__all__) <= set(dir(new))
+
+
+def test_mirror_builds_the_same_prism_with_the_other_handedness(tmp_path: Path, monkeypatch) -> None:
+    import gymnasium as gym
+
+    plain = morphology(3)
+    mirror = generate(load_spec(overrides={"bars": 3}), mirror=True)
+    np.testing.assert_array_equal(mirror.form.nodes, plain.form.nodes * [1.0, -1.0, 1.0])
+    np.testing.assert_array_equal(mirror.form.force_density, plain.form.force_density)
+    assert mirror.form.twist == -plain.form.twist
+    caps = {}
+    for name, morph in (("plain", plain), ("mirror", mirror)):
+        model, data = _load(morph)
+        caps[name] = cap_positions(model, data)
+    dist = {k: np.linalg.norm(c[:, None] - c[None], axis=-1) for k, c in caps.items()}
+    np.testing.assert_allclose(dist["mirror"], dist["plain"], atol=1e-3)  # the same settled shape ...
+
+    def handedness(c: np.ndarray) -> float:  # sign of the volume spanned by caps 1-3 seen from cap 0
+        return float(np.sign(np.linalg.det(c[1:4] - c[0])))
+
+    assert handedness(caps["mirror"]) == -handedness(caps["plain"]) != 0  # ... as its mirror image
+    assert mirror.graph["mirror"] is True and "mirror" not in plain.graph
+    assert {k: v for k, v in mirror.graph.items() if k not in ("mirror", "nodes")} == {
+        k: v for k, v in plain.graph.items() if k != "nodes"
+    }
+    assert run_cli(["generate", "--bars", "3", "--mirror", "--no-preview", "--out", str(tmp_path)], monkeypatch) == 0
+    from tensegrity_bench.generator.cache import load_morphology
+
+    env = gym.make("tbench/TurnCCW-v1", morphology=tmp_path / "prism3.xml").unwrapped
+    assert env.morphology.graph["mirror"] is True and env.morphology.digest != load_morphology(3).digest

@@ -6,7 +6,8 @@ right-hand (-30 deg) waypoint least. This plays random piecewise-constant comman
 reports the mean yaw rate over episodes with its 95 % bootstrap interval: a robot that steers as
 easily both ways would show an interval around 0.
 
-Usage: .venv/bin/python baselines/v1/yaw_bias.py [--bars N] [--episodes 40] [--seconds 30]
+Usage: .venv/bin/python baselines/v1/yaw_bias.py [--bars N | --morphology FILE] [--episodes 40] [--seconds 30]
+(FILE: an MJCF from `tbench generate --out`, its .graph.json beside it.)
 """
 
 from __future__ import annotations
@@ -24,9 +25,9 @@ import tensegrity_bench  # noqa: F401  (registers the envs)
 HOLD_STEPS = 25  # 0.5 s at the 0.02 s control step
 
 
-def yaw_rates(bars: int, episodes: int, seconds: float) -> np.ndarray:
+def yaw_rates(bars: int | None, episodes: int, seconds: float, morphology: str | None = None) -> np.ndarray:
     """Mean yaw rate (deg/s, CCW positive) of each random-command episode."""
-    env = gym.make("tbench/TurnCCW-v1", bars=bars, alive=False)
+    env = gym.make("tbench/TurnCCW-v1", bars=bars, morphology=morphology, alive=False)
     base: Any = env.unwrapped  # a TensegrityEnv
     dt = base.robot.control_dt
     steps = round(seconds / dt)
@@ -46,16 +47,22 @@ def yaw_rates(bars: int, episodes: int, seconds: float) -> np.ndarray:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--bars", type=int, default=3)
+    parser.add_argument("--bars", type=int)
+    parser.add_argument("--morphology", help="an MJCF file instead of --bars")
     parser.add_argument("--episodes", type=int, default=40)
     parser.add_argument("--seconds", type=float, default=30.0)
     args = parser.parse_args()
-    if args.bars < 3 or args.episodes < 2 or args.seconds <= 0:
+    if args.bars is not None and args.morphology is not None:
+        parser.error("expected --bars or --morphology, not both")
+    if (args.bars is not None and args.bars < 3) or args.episodes < 2 or args.seconds <= 0:
         parser.error("expected --bars >= 3, --episodes >= 2 and --seconds > 0")
-    rates = yaw_rates(args.bars, args.episodes, args.seconds)
+    if args.bars is None and args.morphology is None:
+        args.bars = 3
+    rates = yaw_rates(args.bars, args.episodes, args.seconds, args.morphology)
+    robot = f"{args.bars} bars" if args.morphology is None else args.morphology
     low, high = stats.bootstrap((rates,), np.mean, rng=0).confidence_interval
     print(
-        f"{args.bars} bars, {args.episodes} episodes of {args.seconds:g} s of random commands: "
+        f"{robot}, {args.episodes} episodes of {args.seconds:g} s of random commands: "
         f"mean yaw rate {rates.mean():.3f} deg/s (CCW +), 95 % CI [{low:.3f}, {high:.3f}], "
         f"{int((rates > 0).sum())} of {args.episodes} episodes CCW"
     )

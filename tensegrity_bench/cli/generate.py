@@ -52,10 +52,15 @@ def generate(
     mesh: Annotated[
         bool, typer.Option(help="Also write prismN.glb, a glTF mesh of the home pose (rods, caps, cables).")
     ] = False,
+    mirror: Annotated[
+        bool,
+        typer.Option(help='Build the mirror image: the prism of the other handedness (graph JSON: "mirror": true).'),
+    ] = False,
 ) -> None:
     """Form-find N-bar prism tensegrities and write prismN.xml, prismN.graph.json and prismN.png.
 
-    The same spec always gives the same bytes. Spec defaults live in generators/prism.toml; its
+    The same spec gives the same bytes on one machine (across machines the settled keyframes can
+    differ in their last digits). Spec defaults live in generators/prism.toml; its
     [prism.v0] table holds the v0 physics (--physics v0).
     """
     counts = _parse_bars(bars)
@@ -70,7 +75,7 @@ def generate(
         try:
             with warnings.catch_warnings(record=True) as caught:  # a SagWarning is a one-line note, not a stack
                 warnings.simplefilter("always", SagWarning)
-                morphs.append(build_morphology(spec))
+                morphs.append(build_morphology(spec, mirror=mirror))
         except (SpecError, GenerationError) as err:
             raise UserError(f"prism{spec.bars}: {err}" if len(specs) > 1 else str(err)) from None
         for warning in caught:

@@ -22,6 +22,7 @@ from tensegrity_bench.generator.formfind import (
     FormFound,
     form_find,
     min_rod_clearance,
+    mirrored,
     nominal_setpoints,
     passive_rest_lengths,
 )
@@ -128,8 +129,11 @@ def _frames_like(
     return pos, quat
 
 
-def generate(spec: PrismSpec, sag_limit: float = SAG_LIMIT) -> Morphology:
+def generate(spec: PrismSpec, sag_limit: float = SAG_LIMIT, mirror: bool = False) -> Morphology:
     """Form-find ``spec``, settle it on each resting face and build its MJCF and graph.
+
+    ``mirror`` builds the mirror image of the form-found prism (the other handedness,
+    :func:`~tensegrity_bench.generator.formfind.mirrored`); its graph JSON says ``"mirror": true``.
 
     Warns:
         SagWarning: gravity deforms the settled robot by more than SAG_WARN (the figure is in the message).
@@ -138,7 +142,7 @@ def generate(spec: PrismSpec, sag_limit: float = SAG_LIMIT) -> Morphology:
         SpecError: the spec has no valid rest shape (rods too short, rods touching, ...).
         GenerationError: the simulated shape does not settle, or sags more than ``sag_limit``.
     """
-    form = form_find(spec)
+    form = mirrored(form_find(spec)) if mirror else form_find(spec)
     clearance = min_rod_clearance(form.nodes, spec.bars)
     if clearance <= 2 * spec.rod_radius:
         raise SpecError(
@@ -182,7 +186,10 @@ def generate(spec: PrismSpec, sag_limit: float = SAG_LIMIT) -> Morphology:
 
     keyframes = [("home", rest_qpos[0])] + [(f"rest_{k}", q) for k, q in enumerate(rest_qpos)]
     xml = build_mjcf(spec, form, pos0, quat0, keyframes)
-    morph = Morphology(spec, form, xml, build_graph(spec, form), rest_qpos)
+    graph = build_graph(spec, form)
+    if mirror:  # only then: the default graph JSON, and so every committed digest, stays as it was
+        graph["mirror"] = True
+    morph = Morphology(spec, form, xml, graph, rest_qpos)
     morph.summary = _summary(morph, clearance)
     if morph.summary["slack_cables"]:
         raise GenerationError(

@@ -21,6 +21,7 @@ nodal force residual and by the force-density matrix being positive semi-definit
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -137,6 +138,15 @@ def form_find(spec: PrismSpec) -> FormFound:
     nullity = int(np.sum(np.abs(eig) < tol))
     min_eig = float(eig[np.abs(eig) >= tol].min())
     return FormFound(nodes, members, lengths, q, phi, residual, nullity, min_eig)
+
+
+def mirrored(form: FormFound) -> FormFound:
+    """The mirror image of ``form`` (y -> -y): the prism of the other handedness, same members and forces.
+
+    A twisted prism is chiral; its mirror image is an equilibrium with the same force densities and
+    lengths, the twist reversed.
+    """
+    return dataclasses.replace(form, nodes=form.nodes * np.array([1.0, -1.0, 1.0]), twist=-form.twist)
 
 
 def segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
