@@ -47,22 +47,23 @@ def yaw_rates(bars: int | None, episodes: int, seconds: float, morphology: str |
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--bars", type=int)
-    parser.add_argument("--morphology", help="an MJCF file instead of --bars")
+    robot = parser.add_mutually_exclusive_group()
+    robot.add_argument("--bars", type=int, default=3, help="the committed N-bar prism (default 3)")
+    robot.add_argument("--morphology", help="an MJCF file instead of --bars")
     parser.add_argument("--episodes", type=int, default=40)
     parser.add_argument("--seconds", type=float, default=30.0)
     args = parser.parse_args()
-    if args.bars is not None and args.morphology is not None:
-        parser.error("expected --bars or --morphology, not both")
-    if (args.bars is not None and args.bars < 3) or args.episodes < 2 or args.seconds <= 0:
-        parser.error("expected --bars >= 3, --episodes >= 2 and --seconds > 0")
-    if args.bars is None and args.morphology is None:
-        args.bars = 3
-    rates = yaw_rates(args.bars, args.episodes, args.seconds, args.morphology)
-    robot = f"{args.bars} bars" if args.morphology is None else args.morphology
+    if args.bars < 3 or args.episodes < 2 or args.seconds < 1:
+        parser.error("expected --bars >= 3, --episodes >= 2 and --seconds >= 1")
+    bars = None if args.morphology else args.bars
+    try:
+        rates = yaw_rates(bars, args.episodes, args.seconds, args.morphology)
+    except ValueError as err:  # a missing or foreign morphology file (MorphologyError), an unknown N
+        parser.error(str(err))
+    name = args.morphology or f"{args.bars} bars"
     low, high = stats.bootstrap((rates,), np.mean, rng=0).confidence_interval
     print(
-        f"{robot}, {args.episodes} episodes of {args.seconds:g} s of random commands: "
+        f"{name}, {args.episodes} episodes of {args.seconds:g} s of random commands: "
         f"mean yaw rate {rates.mean():.3f} deg/s (CCW +), 95 % CI [{low:.3f}, {high:.3f}], "
         f"{int((rates > 0).sum())} of {args.episodes} episodes CCW"
     )
