@@ -1,4 +1,4 @@
-"""The committed v0 reference results: complete, on their boards, and made by the committed policy files."""
+"""The committed reference results (v0, and the v1 grid so far): complete, on their boards, from committed policies."""
 
 from __future__ import annotations
 
@@ -37,6 +37,26 @@ def test_every_reference_result_exists_and_is_on_its_board(args: list[str]) -> N
     assert done.returncode == 0, done.stdout + done.stderr
     lines = done.stdout.splitlines()
     assert lines and all(line.startswith(("have:", "on board:")) for line in lines), done.stdout
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        *[[algo, str(seed)] for algo in ("m-sac", "td3", "ppo") for seed in range(3)],
+        ["g-sac-2", "0", "nominal", "trajectory", "robustness", "cross-morphology"],
+    ],
+)
+def test_every_landed_v1_result_exists_and_is_on_its_board(args: list[str]) -> None:
+    done = _script("baselines/v1/reference_results.sh", *args)
+    assert done.returncode == 0, done.stdout + done.stderr
+    lines = done.stdout.splitlines()
+    assert lines and all(line.startswith(("have:", "on board:")) for line in lines), done.stdout
+
+
+@pytest.mark.parametrize("algo", ["g-sac-2", "m-sac"])
+def test_the_mirror_results_exist(algo: str) -> None:
+    done = _script("baselines/v1/mirror_results.sh", algo, "0")
+    assert done.returncode == 0 and done.stdout.startswith("have:"), done.stdout + done.stderr
 
 
 def test_every_probe_result_exists() -> None:
