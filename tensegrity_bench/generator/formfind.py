@@ -21,9 +21,8 @@ nodal force residual and by the force-density matrix being positive semi-definit
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -146,7 +145,7 @@ def mirrored(form: FormFound) -> FormFound:
     A twisted prism is chiral; its mirror image is an equilibrium with the same force densities and
     lengths, the twist reversed.
     """
-    return dataclasses.replace(form, nodes=form.nodes * np.array([1.0, -1.0, 1.0]), twist=-form.twist)
+    return replace(form, nodes=form.nodes * np.array([1.0, -1.0, 1.0]), twist=-form.twist)
 
 
 def segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
