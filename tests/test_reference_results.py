@@ -26,28 +26,17 @@ def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[st
 
 
 @pytest.mark.parametrize(
-    "args",
+    ("version", "args"),
     [
-        *[[algo, str(seed)] for algo in ("g-sac-2", "m-sac", "td3", "ppo") for seed in range(3)],
-        *[[algo, str(seed), "cross-morphology"] for algo in ("g-sac-1", "g-sac-3") for seed in range(3)],
+        *[("v0", [algo, str(seed)]) for algo in ("g-sac-2", "m-sac", "td3", "ppo") for seed in range(3)],
+        *[("v0", [algo, str(seed), "cross-morphology"]) for algo in ("g-sac-1", "g-sac-3") for seed in range(3)],
+        # v1: the grid's landed seeds so far
+        *[("v1", [algo, str(seed)]) for algo in ("m-sac", "td3", "ppo") for seed in range(3)],
+        ("v1", ["g-sac-2", "0", "nominal", "trajectory", "robustness", "cross-morphology"]),
     ],
 )
-def test_every_reference_result_exists_and_is_on_its_board(args: list[str]) -> None:
-    done = _script("baselines/v0/reference_results.sh", *args)
-    assert done.returncode == 0, done.stdout + done.stderr
-    lines = done.stdout.splitlines()
-    assert lines and all(line.startswith(("have:", "on board:")) for line in lines), done.stdout
-
-
-@pytest.mark.parametrize(
-    "args",
-    [
-        *[[algo, str(seed)] for algo in ("m-sac", "td3", "ppo") for seed in range(3)],
-        ["g-sac-2", "0", "nominal", "trajectory", "robustness", "cross-morphology"],
-    ],
-)
-def test_every_landed_v1_result_exists_and_is_on_its_board(args: list[str]) -> None:
-    done = _script("baselines/v1/reference_results.sh", *args)
+def test_every_reference_result_exists_and_is_on_its_board(version: str, args: list[str]) -> None:
+    done = _script(f"baselines/{version}/reference_results.sh", *args)
     assert done.returncode == 0, done.stdout + done.stderr
     lines = done.stdout.splitlines()
     assert lines and all(line.startswith(("have:", "on board:")) for line in lines), done.stdout
