@@ -60,22 +60,23 @@ class MessageLayer(nn.Module):
         separates them: U_m (W4 S_i + k b4) = (U_m W4) S_i + k U_m b4.
         """
         batch, n, d = v.shape[0], v.shape[1], self.d_v
-        w1, b1 = self.msg1.weight, self.msg1.bias
-        h = w1.shape[0]
+        b1 = self.msg1.bias
+        h = b1.shape[0]
+        # split, not slices: the backward of a split is one concatenation, that of each slice a zero-filled copy
+        w_r, w_s, w_e = self.msg1.weight.split([d, d, e.shape[-1]], dim=1)
         if batch >= FOLD_MIN_BATCH:  # one matmul for both roles: [W_r; W_s]
-            proj = F.linear(v, torch.cat([w1[:, :d], w1[:, d : 2 * d]], dim=0))
-            recv, send = proj[..., :h] + b1, proj[..., h:]
+            recv, send = F.linear(v, torch.cat([w_r, w_s], dim=0)).split(h, dim=-1)
+            recv = recv + b1
         else:
-            recv, send = F.linear(v, w1[:, :d], b1), F.linear(v, w1[:, d : 2 * d])
-        edge_term = F.linear(e, w1[:, 2 * d :])
+            recv, send = F.linear(v, w_r, b1), F.linear(v, w_s)
+        edge_term = F.linear(e, w_e)
         if fused and edge_kernel.applies(recv, send, edge_term):
             summed = edge_kernel.FusedEdgeSum.apply(recv, send, edge_term, plan.sender, plan.k)
         else:
             gathered = send.index_select(1, plan.sender).view(batch, n, plan.k, h)
             hidden = F.relu(recv.unsqueeze(2) + gathered + edge_term.view(batch, n, plan.k, h))
             summed = hidden.sum(dim=2)
-        u = self.update.weight
-        u_v, u_m = u[:, :d], u[:, d:]
+        u_v, u_m = self.update.weight.split([d, h], dim=1)
         if batch >= FOLD_MIN_BATCH:  # folding costs d_h^3 once and saves V d_h^2 per sample
             messages = F.linear(summed, u_m @ self.msg2.weight)
             bias = self.update.bias + plan.k * (u_m @ self.msg2.bias)
@@ -163,12 +164,11 @@ class GraphActor(nn.Module):
         v = nodes
         for layer in self.layers:
             v = layer.fast(v, e_sorted, plan, self.fused)
-        h = self.hidden
-        w, b = self.head1.weight, self.head1.bias
+        w_src, w_dst, w_e = self.head1.weight.split([self.hidden, self.hidden, edges.shape[-1]], dim=1)
         hid = F.relu(
-            F.linear(v.index_select(1, plan.head_src), w[:, :h], b)
-            + F.linear(v.index_select(1, plan.head_dst), w[:, h : 2 * h])
-            + F.linear(edges.index_select(1, plan.head_edges), w[:, 2 * h :])
+            F.linear(v.index_select(1, plan.head_src), w_src, self.head1.bias)
+            + F.linear(v.index_select(1, plan.head_dst), w_dst)
+            + F.linear(edges.index_select(1, plan.head_edges), w_e)
         )
         out = self.head2(hid)
         return out[..., 0], out[..., 1].clamp(LOG_STD_MIN, LOG_STD_MAX)
