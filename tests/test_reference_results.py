@@ -68,6 +68,26 @@ def test_every_committed_figure_has_its_command(version: str) -> None:
     assert drawn <= committed, f"figures not committed: {sorted(drawn - committed)}"
 
 
+def _tracked() -> set[str] | None:
+    """The files git tracks here (None outside a git checkout): a policy that exists only in an ignored
+    training folder is on this machine but not in the repository."""
+    done = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True)
+    return set(done.stdout.splitlines()) if done.returncode == 0 and done.stdout else None
+
+
+TRACKED = _tracked()
+
+
+def test_every_landed_grid_run_has_its_snapshot_results() -> None:
+    """snapshot_results.sh finds each landed v1 run's snapshots scored from the committed policy files."""
+    runs = sorted(  # the grid's runs are named by their budget (...-300k); the probes are not
+        p.name for p in (ROOT / "baselines" / "v1" / "runs").glob("*-*k") if (p / "policy.pt").is_file()
+    )
+    done = _script("baselines/v1/snapshot_results.sh", *runs)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "evaluate:" not in done.stdout and "again:" not in done.stdout, done.stdout
+
+
 @pytest.mark.parametrize("path", RESULTS, ids=[p.name for p in RESULTS])
 def test_results_name_the_committed_policy_files(path: Path) -> None:
     primitives = json.loads(path.read_text())["primitives"]
@@ -75,4 +95,5 @@ def test_results_name_the_committed_policy_files(path: Path) -> None:
     for entry in primitives.values():
         policy = ROOT / entry["path"]
         assert policy.is_file(), f"{path.name}: {entry['path']} is not committed"
+        assert TRACKED is None or entry["path"] in TRACKED, f"{path.name}: {entry['path']} is not tracked by git"
         assert hashlib.sha256(policy.read_bytes()).hexdigest() == entry["sha256"], f"{path.name}: {entry['path']}"

@@ -3,7 +3,8 @@
 # policy on the nominal suite's cells of the run's own task. The exact commands behind
 # results/nominal-TASK-only-RUN-at-STEPk.json (results/README.md, "v1 reference grid").
 # Usage: bash baselines/v1/snapshot_results.sh RUN...   (RUN: a name in baselines/v1/runs/)
-# A results file that exists is kept; WORKERS=N sets tbench eval's worker processes.
+# A results file that exists is kept if it names the committed policy file (one scored early from
+# runs/v1/ while the run trained is scored again); WORKERS=N sets tbench eval's worker processes.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 TBENCH=${TBENCH:-.venv/bin/tbench}
@@ -18,8 +19,15 @@ for name in "$@"; do
     [ -f "$policy" ] || continue
     at=$(basename "$policy" .pt); at=${at#policy-}; [ "$at" = policy ] && at=$steps
     out=results/nominal-$task-only-$name-at-$((at / 1000))k.json
-    if [ -f "$out" ]; then echo "have:      $out"; continue; fi
-    echo "evaluate:  $out"
-    "$TBENCH" eval "$policy" --suite nominal --task "$task" --workers "$WORKERS" --out "$out"
+    again=()
+    if [ -f "$out" ]; then
+      scored=$(.venv/bin/python -c "import json, sys; print(json.load(open(sys.argv[1]))['policy']['path'])" "$out")
+      if [ "$scored" = "$policy" ]; then echo "have:      $out"; continue; fi
+      # scored early from the training folder (runs/v1/, not committed): score the committed copy
+      echo "again:     $out (it names $scored)"; again=(--overwrite)
+    else
+      echo "evaluate:  $out"
+    fi
+    "$TBENCH" eval "$policy" --suite nominal --task "$task" --workers "$WORKERS" --out "$out" "${again[@]}"
   done
 done
