@@ -136,6 +136,33 @@ def test_help_on_every_command(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     assert "--bars" in capsys.readouterr().out
 
 
+def _commands(command, path: str = "tbench"):
+    yield path, command
+    for name, sub in getattr(command, "commands", {}).items():
+        yield from _commands(sub, f"{path} {name}")
+
+
+def test_help_shows_every_word_of_its_docstring_and_options() -> None:
+    """Rich markup eats what looks like a tag ("[prism.v0]"): no help text may lose any character to it,
+    and a command's help is its docstring with each paragraph on one line (rich wraps it to the terminal)."""
+    import inspect
+
+    import typer
+    from rich.text import Text
+
+    commands = dict(_commands(typer.main.get_command(app)))
+    assert {"tbench generate", "tbench hw eval", "tbench plot curves"} <= set(commands)
+    for path, command in commands.items():
+        shown = Text.from_markup(command.help or "").plain
+        doc = inspect.getdoc(command.callback) if command.callback and command.callback.__doc__ else None
+        if doc and not hasattr(command, "commands"):
+            assert shown == "\n\n".join(" ".join(p.split()) for p in doc.split("\n\n")), path
+        for param in command.params:
+            text = getattr(param, "help", None) or ""
+            assert Text.from_markup(text).plain == text, f"{path} {param.name}: {text!r}"
+    assert "its [prism.v0] table" in commands["tbench generate"].help.replace("\\[", "[")
+
+
 def test_bench_env_prints_ratio_json(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     import json
 

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import inspect
 import sys
 
 import typer
+from rich.markup import escape
 
 from tensegrity_bench import __version__
 from tensegrity_bench.cli.bench import bench, bench_env, bench_eval
@@ -43,6 +45,25 @@ app.command(name="submit")(submit_cmd)
 app.command(name="leaderboard")(leaderboard_cmd)
 app.add_typer(hw_app, name="hw")
 app.add_typer(plot_app, name="plot")
+
+
+def _help_from_docstrings(group: typer.Typer) -> None:
+    """Give every command of ``group`` its docstring as help text the way rich renders it well.
+
+    Typer's rich mode keeps a docstring's line breaks (wrapped again at the terminal's width, they break
+    mid-sentence) and reads brackets as markup ("[prism.v0]" would vanish): each paragraph becomes one
+    line, escaped.
+    """
+    for command in group.registered_commands:
+        doc = inspect.getdoc(command.callback)
+        if command.help is None and doc:
+            command.help = "\n\n".join(escape(" ".join(paragraph.split())) for paragraph in doc.split("\n\n"))
+    for sub in group.registered_groups:
+        if sub.typer_instance is not None:
+            _help_from_docstrings(sub.typer_instance)
+
+
+_help_from_docstrings(app)
 
 
 def _version(value: bool) -> None:

@@ -43,9 +43,9 @@ def view(model: Annotated[str, typer.Argument(help="prismN (or N), e.g. prism5."
 
 
 def rollout(
-    out: Annotated[Path, typer.Option("--out", "-o", help="Video file: .gif, or .mp4 with the [video] extra.")] = Path(
-        "rollout.gif"
-    ),
+    out: Annotated[
+        Path, typer.Option("--out", "-o", help="Video file: .gif, or .mp4 (needs imageio-ffmpeg, the video extra).")
+    ] = Path("rollout.gif"),
     task: Annotated[str, typer.Option(help="A registered task (`tbench info` lists them).")] = "tracking",
     bars: Annotated[int, typer.Option(help=f"Number of rods, {MIN_BARS}-{MAX_BARS}.")] = 3,
     policy: Annotated[
