@@ -154,8 +154,8 @@ def test_help_shows_every_word_of_its_docstring_and_options() -> None:
     assert {"tbench generate", "tbench hw eval", "tbench plot curves"} <= set(commands)
     for path, command in commands.items():
         shown = Text.from_markup(command.help or "").plain
-        doc = inspect.getdoc(command.callback) if command.callback and command.callback.__doc__ else None
-        if doc and not hasattr(command, "commands"):
+        doc = inspect.getdoc(command.callback) if command.callback else None
+        if doc and not hasattr(command, "commands"):  # groups (hw, plot) take help= from their Typer
             assert shown == "\n\n".join(" ".join(p.split()) for p in doc.split("\n\n")), path
         for param in command.params:
             text = getattr(param, "help", None) or ""
