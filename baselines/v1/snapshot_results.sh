@@ -10,18 +10,22 @@ cd "$(dirname "$0")/../.."
 TBENCH=${TBENCH:-.venv/bin/tbench}
 WORKERS=${WORKERS:-0}
 [ $# -ge 1 ] || { echo "usage: $0 RUN..." >&2; exit 2; }
+field() {  # field FILE KEY...: the value at KEY/KEY/... of a JSON file
+  .venv/bin/python -c "import functools, json, sys
+print(functools.reduce(lambda d, k: d[k], sys.argv[2:], json.load(open(sys.argv[1]))))" "$@"
+}
 for name in "$@"; do
   run=baselines/v1/runs/$name
   [ -f "$run/policy.pt" ] || { echo "not yet:   $name"; continue; }
-  task=$(.venv/bin/python -c "import json, sys; print(json.load(open(sys.argv[1]))['task'])" "$run/config.json")
-  steps=$(.venv/bin/python -c "import json, sys; print(json.load(open(sys.argv[1]))['steps'])" "$run/config.json")
+  task=$(field "$run/config.json" task)
+  steps=$(field "$run/config.json" steps)
   for policy in "$run"/snapshots/policy-*.pt "$run/policy.pt"; do
     [ -f "$policy" ] || continue
     at=$(basename "$policy" .pt); at=${at#policy-}; [ "$at" = policy ] && at=$steps
     out=results/nominal-$task-only-$name-at-$((at / 1000))k.json
     again=()
     if [ -f "$out" ]; then
-      scored=$(.venv/bin/python -c "import json, sys; print(json.load(open(sys.argv[1]))['policy']['path'])" "$out")
+      scored=$(field "$out" policy path)
       if [ "$scored" = "$policy" ]; then echo "have:      $out"; continue; fi
       # scored early from the training folder (runs/v1/, not committed): score the committed copy
       echo "again:     $out (it names $scored)"; again=(--overwrite)
