@@ -6,6 +6,7 @@ import hashlib
 import json
 import os
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -86,6 +87,18 @@ def test_every_landed_grid_run_has_its_snapshot_results() -> None:
     done = _script("baselines/v1/snapshot_results.sh", *runs)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "evaluate:" not in done.stdout and "again:" not in done.stdout, done.stdout
+
+
+def test_the_results_page_holds_the_grid_table_of_the_committed_results() -> None:
+    """results/README.md's grid table is baselines/v1/grid_table.py's output, so no row is typed by hand."""
+    done = subprocess.run(
+        [sys.executable, "baselines/v1/grid_table.py"], cwd=ROOT, capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0, done.stderr
+    page = (ROOT / "results" / "README.md").read_text()
+    start, end = page.index("<!-- grid-table:"), page.index("<!-- /grid-table -->")
+    held = page[start:end].split("-->", 1)[1].strip()
+    assert held == done.stdout.strip(), "results/README.md: run baselines/v1/grid_table.py and paste its table"
 
 
 @pytest.mark.parametrize("path", RESULTS, ids=[p.name for p in RESULTS])
