@@ -34,6 +34,7 @@ def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[st
         # v1: the grid's landed seeds so far
         *[("v1", [algo, str(seed)]) for algo in ("m-sac", "td3", "ppo") for seed in range(3)],
         ("v1", ["g-sac-2", "0", "nominal", "trajectory", "robustness", "cross-morphology"]),
+        *[("v1", ["g-sac-2", str(seed), "cross-morphology"]) for seed in (1, 2)],
     ],
 )
 def test_every_reference_result_exists_and_is_on_its_board(version: str, args: list[str]) -> None:
