@@ -27,6 +27,10 @@ for task in tracking turn-ccw turn-cw; do
   plot "grid_curves_${task//-/_}.png" curves $(landed $runs/{g-sac-2,m-sac,td3,ppo}-$task-3bar-s[0-9]-300k)
 done
 plot grid_nominal_s0.png nominal results/v1/nominal-{g-sac-2,m-sac,td3,ppo}-3bar-s0-300k.json
+# The same over every landed seed, from the grid runs' own 300k files (tracking-only and turning-only:
+# a primitive scored on its own cells; seeds as mean and min-max band, a single seed as its interval).
+# shellcheck disable=SC2046  # word-split on purpose: one results file per landed run
+plot grid_nominal_seeds.png nominal $(landed results/nominal-{tracking,turn-ccw,turn-cw}-only-{g-sac-2,m-sac,td3,ppo}-*-3bar-s[0-9]-300k-at-300k.json)
 # Zero-shot transfer of the 3-bar G-SAC-2 tracking policy to 4 and 5 bars (Fig. 7), and the
 # composed trajectories of the seed-0 primitives (Fig. 6).
 plot grid_cross_morphology_g_sac_2_s0.png cross-morphology results/v1/cross-morphology-g-sac-2-3bar-s0-300k.json
