@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -92,14 +92,12 @@ def test_every_landed_grid_run_has_its_snapshot_results() -> None:
 
 def test_the_results_page_holds_the_grid_table_of_the_committed_results() -> None:
     """results/README.md's grid table is baselines/v1/grid_table.py's output, so no row is typed by hand."""
-    done = subprocess.run(
-        [sys.executable, "baselines/v1/grid_table.py"], cwd=ROOT, capture_output=True, text=True, timeout=60
-    )
-    assert done.returncode == 0, done.stderr
-    page = (ROOT / "results" / "README.md").read_text()
-    start, end = page.index("<!-- grid-table:"), page.index("<!-- /grid-table -->")
-    held = page[start:end].split("-->", 1)[1].strip()
-    assert held == done.stdout.strip(), "results/README.md: run baselines/v1/grid_table.py and paste its table"
+    spec = importlib.util.spec_from_file_location("grid_table", ROOT / "baselines" / "v1" / "grid_table.py")
+    assert spec is not None and spec.loader is not None
+    grid = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(grid)
+    held = grid.held_table((ROOT / "results" / "README.md").read_text())
+    assert held == grid.grid_table(), "results/README.md: run .venv/bin/python baselines/v1/grid_table.py --write"
 
 
 @pytest.mark.parametrize("path", RESULTS, ids=[p.name for p in RESULTS])

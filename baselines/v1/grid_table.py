@@ -4,10 +4,10 @@ Reads every `results/nominal-TASK-only-ALGO-TASK-3bar-sSEED-300k-at-STEPk.json` 
 `bash baselines/v1/snapshot_results.sh RUN`) and prints one markdown table: a row group per run, a
 column per snapshot. Tracking runs show the approach, success and final distance over the 5 offsets'
 100 episodes; turning runs the yaw rate with its 95 % interval, the episodes that turn the asked way
-and the CoM drift. The page holds this output between its `grid-table` markers, and a test checks
-that the two agree.
+and the CoM drift. The page holds this output between its `grid-table` markers (`--write` puts it
+there), and a test checks that the two agree.
 
-Usage: .venv/bin/python baselines/v1/grid_table.py [--results DIR]
+Usage: .venv/bin/python baselines/v1/grid_table.py [--results DIR] [--write]
 """
 
 from __future__ import annotations
@@ -19,7 +19,11 @@ from pathlib import Path
 from statistics import fmean
 from typing import Any
 
+from tensegrity_bench.atomic import atomic_path
+
 ROOT = Path(__file__).resolve().parents[2]
+PAGE = ROOT / "results" / "README.md"
+START, END = "<!-- grid-table:", "<!-- /grid-table -->"
 ALGOS = {"g-sac-2": "G-SAC-2", "m-sac": "M-SAC", "td3": "TD3", "ppo": "PPO"}
 TASKS = ("tracking", "turn-ccw", "turn-cw")
 SNAPSHOTS = (100, 200, 300)
@@ -107,11 +111,33 @@ def grid_table(results: Path = ROOT / "results") -> str:
     return "\n".join(lines) + "\n"
 
 
+def held_table(page: str, where: Path = PAGE) -> str:
+    """The table the page (the text of ``where``) holds between its markers."""
+    if START not in page or END not in page:
+        raise SystemExit(f"{where}: expected the markers {START} ... --> and {END}")
+    return page[page.index(START) : page.index(END)].split("-->", 1)[1].strip() + "\n"
+
+
+def write_table(table: str, page_path: Path = PAGE) -> None:
+    """Replace the table between the page's markers with ``table`` (an atomic write)."""
+    page = page_path.read_text()
+    old = held_table(page, page_path)
+    start = page.index(old, page.index(START))
+    with atomic_path(page_path) as tmp:
+        tmp.write_text(page[:start] + table + page[start + len(old) :])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--results", type=Path, default=ROOT / "results", help="folder of the results files")
+    parser.add_argument("--write", action="store_true", help=f"put the table into {PAGE.relative_to(ROOT)}")
     args = parser.parse_args()
-    print(grid_table(args.results), end="")
+    table = grid_table(args.results)
+    if args.write:
+        write_table(table)
+        print(f"wrote the grid table into {PAGE.relative_to(ROOT)}")
+    else:
+        print(table, end="")
 
 
 if __name__ == "__main__":
