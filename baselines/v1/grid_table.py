@@ -111,20 +111,25 @@ def grid_table(results: Path = ROOT / "results") -> str:
     return "\n".join(lines) + "\n"
 
 
+def _span(page: str, where: Path) -> tuple[int, int]:
+    """Where the table lies in the page: from the end of the opening marker to the closing one."""
+    if START not in page or END not in page[page.index(START) :]:
+        raise SystemExit(f"{where}: expected the markers {START} ... --> and {END}")
+    return page.index("-->", page.index(START)) + len("-->"), page.index(END, page.index(START))
+
+
 def held_table(page: str, where: Path = PAGE) -> str:
     """The table the page (the text of ``where``) holds between its markers."""
-    if START not in page or END not in page:
-        raise SystemExit(f"{where}: expected the markers {START} ... --> and {END}")
-    return page[page.index(START) : page.index(END)].split("-->", 1)[1].strip() + "\n"
+    start, end = _span(page, where)
+    return page[start:end].strip() + "\n"
 
 
 def write_table(table: str, page_path: Path = PAGE) -> None:
-    """Replace the table between the page's markers with ``table`` (an atomic write)."""
+    """Put ``table`` between the page's markers, a blank line either side (an atomic write)."""
     page = page_path.read_text()
-    old = held_table(page, page_path)
-    start = page.index(old, page.index(START))
+    start, end = _span(page, page_path)
     with atomic_path(page_path) as tmp:
-        tmp.write_text(page[:start] + table + page[start + len(old) :])
+        tmp.write_text(page[:start] + "\n\n" + table + "\n" + page[end:])
 
 
 def main() -> None:
