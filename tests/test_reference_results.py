@@ -33,8 +33,8 @@ def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[st
         *[("v0", [algo, str(seed), "cross-morphology"]) for algo in ("g-sac-1", "g-sac-3") for seed in range(3)],
         # v1: the grid's landed seeds so far
         *[("v1", [algo, str(seed)]) for algo in ("m-sac", "td3", "ppo") for seed in range(3)],
-        ("v1", ["g-sac-2", "0", "nominal", "trajectory", "robustness", "cross-morphology"]),
-        *[("v1", ["g-sac-2", str(seed), "cross-morphology"]) for seed in (1, 2)],
+        *[("v1", ["g-sac-2", str(seed), "nominal", "trajectory", "robustness", "cross-morphology"]) for seed in (0, 1)],
+        ("v1", ["g-sac-2", "2", "cross-morphology"]),
     ],
 )
 def test_every_reference_result_exists_and_is_on_its_board(version: str, args: list[str]) -> None:
