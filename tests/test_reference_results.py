@@ -8,6 +8,7 @@ import json
 import os
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -90,14 +91,39 @@ def test_every_landed_grid_run_has_its_snapshot_results() -> None:
     assert "evaluate:" not in done.stdout and "again:" not in done.stdout, done.stdout
 
 
+def _v1_script(name: str) -> Any:
+    """A baselines/v1/NAME.py script, imported as a module."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "baselines" / "v1" / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def test_the_results_page_holds_the_grid_table_of_the_committed_results() -> None:
     """results/README.md's grid table is baselines/v1/grid_table.py's output, so no row is typed by hand."""
-    spec = importlib.util.spec_from_file_location("grid_table", ROOT / "baselines" / "v1" / "grid_table.py")
-    assert spec is not None and spec.loader is not None
-    grid = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(grid)
+    grid = _v1_script("grid_table")
     held = grid.held_table((ROOT / "results" / "README.md").read_text())
     assert held == grid.grid_table(), "results/README.md: run .venv/bin/python baselines/v1/grid_table.py --write"
+
+
+@pytest.mark.parametrize(
+    ("seed", "counts"),
+    [(0, (87, 42, 1, 2))],  # results/README.md, robustness: cells, G-SAC-2 above, apart either way
+)
+def test_the_robustness_counts_on_the_results_page(seed: int, counts: tuple[int, int, int, int]) -> None:
+    """The page's G-SAC-2-vs-M-SAC robustness counts are what compare_cells.py gives on the committed files."""
+    cmp = _v1_script("compare_cells")
+    files = [ROOT / "results" / "v1" / f"robustness-{algo}-3bar-s{seed}-300k.json" for algo in ("g-sac-2", "m-sac")]
+    c = cmp.compare(*(cmp.headline(f) for f in files))
+    assert (len(c["shared"]), len(c["above"]), len(c["a_apart"]), len(c["b_apart"])) == counts
+
+
+def test_compare_cells_names_a_file_that_is_not_results(tmp_path: Path) -> None:
+    bad = tmp_path / "x.json"
+    bad.write_text("[]")
+    with pytest.raises(SystemExit, match="expected a tbench results file"):
+        _v1_script("compare_cells").headline(bad)
 
 
 @pytest.mark.parametrize("path", RESULTS, ids=[p.name for p in RESULTS])
