@@ -34,6 +34,8 @@ def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[st
         *[("v0", [algo, str(seed), "cross-morphology"]) for algo in ("g-sac-1", "g-sac-3") for seed in range(3)],
         # v1: the grid's landed seeds so far
         *[("v1", [algo, str(seed)]) for algo in ("m-sac", "td3", "ppo") for seed in range(3)],
+        *[("v1", ["m-sac", str(seed), "trajectory", "robustness"]) for seed in (0, 1)],
+        *[("v1", [algo, str(seed), "trajectory"]) for algo in ("td3", "ppo") for seed in (0, 1)],
         *[("v1", ["g-sac-2", str(seed), "nominal", "trajectory", "robustness", "cross-morphology"]) for seed in (0, 1)],
         ("v1", ["g-sac-2", "2", "cross-morphology"]),
     ],
@@ -109,7 +111,7 @@ def test_the_results_page_holds_the_grid_table_of_the_committed_results() -> Non
 
 @pytest.mark.parametrize(
     ("seed", "counts"),
-    [(0, (87, 42, 1, 2))],  # results/README.md, robustness: cells, G-SAC-2 above, apart either way
+    [(0, (87, 42, 1, 2)), (1, (87, 61, 4, 0))],  # results/README.md, robustness: cells, G-SAC-2 above, apart either way
 )
 def test_the_robustness_counts_on_the_results_page(seed: int, counts: tuple[int, int, int, int]) -> None:
     """The page's G-SAC-2-vs-M-SAC robustness counts are what compare_cells.py gives on the committed files."""

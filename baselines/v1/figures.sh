@@ -40,3 +40,6 @@ plot grid_trajectory_g_sac_2_s0.png trajectory results/v1/trajectory-g-sac-2-3ba
 # once they land.
 plot grid_robustness_m_sac_s0.png robustness results/v1/robustness-m-sac-3bar-s0-300k.json
 plot grid_robustness_s0.png robustness results/v1/robustness-{g-sac-2,m-sac}-3bar-s0-300k.json
+# ... and over every seed of both that has landed (mean and min-max over seeds).
+# shellcheck disable=SC2046  # word-split on purpose: one results file per landed seed
+plot grid_robustness_seeds.png robustness $(landed results/v1/robustness-{g-sac-2,m-sac}-3bar-s[0-9]-300k.json)
