@@ -34,8 +34,8 @@ def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[st
         *[("v0", [algo, str(seed), "cross-morphology"]) for algo in ("g-sac-1", "g-sac-3") for seed in range(3)],
         # v1: the grid's landed seeds so far
         *[("v1", [algo, str(seed)]) for algo in ("m-sac", "td3", "ppo") for seed in range(3)],
-        *[("v1", ["m-sac", str(seed), "trajectory", "robustness"]) for seed in (0, 1)],
-        *[("v1", [algo, str(seed), "trajectory"]) for algo in ("td3", "ppo") for seed in (0, 1)],
+        *[("v1", ["m-sac", str(seed), "trajectory", "robustness"]) for seed in range(3)],
+        *[("v1", [algo, str(seed), "trajectory"]) for algo in ("td3", "ppo") for seed in range(3)],
         *[("v1", ["g-sac-2", str(seed), "nominal", "trajectory", "robustness", "cross-morphology"]) for seed in (0, 1)],
         ("v1", ["g-sac-2", "2", "cross-morphology"]),
     ],
