@@ -114,7 +114,7 @@ def test_the_results_page_holds_the_grid_table_of_the_committed_results() -> Non
     [(0, (87, 42, 1, 2)), (1, (87, 61, 4, 0))],  # results/README.md, robustness: cells, G-SAC-2 above, apart either way
 )
 def test_the_robustness_counts_on_the_results_page(seed: int, counts: tuple[int, int, int, int]) -> None:
-    """The page's G-SAC-2-vs-M-SAC robustness counts are what compare_cells.py gives on the committed files."""
+    """The G-SAC-2-vs-M-SAC robustness counts results/README.md states (copied above) are compare_cells.py's."""
     cmp = _v1_script("compare_cells")
     files = [ROOT / "results" / "v1" / f"robustness-{algo}-3bar-s{seed}-300k.json" for algo in ("g-sac-2", "m-sac")]
     c = cmp.compare(*(cmp.headline(f) for f in files))
