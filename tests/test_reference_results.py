@@ -37,7 +37,7 @@ def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[st
         *[("v1", ["m-sac", str(seed), "trajectory", "robustness"]) for seed in range(3)],
         *[("v1", [algo, str(seed), "trajectory"]) for algo in ("td3", "ppo") for seed in range(3)],
         *[("v1", ["g-sac-2", str(seed), "nominal", "trajectory", "robustness", "cross-morphology"]) for seed in (0, 1)],
-        ("v1", ["g-sac-2", "2", "cross-morphology"]),
+        ("v1", ["g-sac-2", "2", "nominal", "trajectory", "cross-morphology"]),
     ],
 )
 def test_every_reference_result_exists_and_is_on_its_board(version: str, args: list[str]) -> None:
