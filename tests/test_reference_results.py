@@ -36,8 +36,10 @@ def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[st
         *[("v1", [algo, str(seed)]) for algo in ("m-sac", "td3", "ppo") for seed in range(3)],
         *[("v1", ["m-sac", str(seed), "trajectory", "robustness"]) for seed in range(3)],
         *[("v1", [algo, str(seed), "trajectory"]) for algo in ("td3", "ppo") for seed in range(3)],
-        *[("v1", ["g-sac-2", str(seed), "nominal", "trajectory", "robustness", "cross-morphology"]) for seed in (0, 1)],
-        ("v1", ["g-sac-2", "2", "nominal", "trajectory", "cross-morphology"]),
+        *[
+            ("v1", ["g-sac-2", str(seed), "nominal", "trajectory", "robustness", "cross-morphology"])
+            for seed in range(3)
+        ],
     ],
 )
 def test_every_reference_result_exists_and_is_on_its_board(version: str, args: list[str]) -> None:
@@ -111,7 +113,11 @@ def test_the_results_page_holds_the_grid_table_of_the_committed_results() -> Non
 
 @pytest.mark.parametrize(
     ("seed", "counts"),
-    [(0, (87, 42, 1, 2)), (1, (87, 61, 4, 0))],  # results/README.md, robustness: cells, G-SAC-2 above, apart either way
+    [
+        (0, (87, 42, 1, 2)),
+        (1, (87, 61, 4, 0)),
+        (2, (87, 59, 3, 1)),
+    ],  # results/README.md, robustness: cells, G-SAC-2 above, apart either way
 )
 def test_the_robustness_counts_on_the_results_page(seed: int, counts: tuple[int, int, int, int]) -> None:
     """The G-SAC-2-vs-M-SAC robustness counts results/README.md states (copied above) are compare_cells.py's."""
