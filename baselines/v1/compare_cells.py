@@ -2,7 +2,8 @@
 
 Usage: .venv/bin/python baselines/v1/compare_cells.py A.json B.json [--cells]
 
-The headline metric is the one the figures draw: ``approach`` for tracking cells and
+The headline metric is the cell's board score (``leaderboard.score_of``, the task registry's
+``score`` tag, signed so that higher is better): ``approach`` for tracking cells and
 ``yaw_rate_deg_s`` (signed in the asked direction) for turning cells. For the cells both files
 hold, the script prints how many have A's mean above B's and in which the two 95 % intervals are
 apart, each named with both intervals; ``--cells`` prints every cell.
@@ -11,26 +12,26 @@ apart, each named with both intervals; ``--cells`` prints every cell.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
-HEADLINE = {"tracking": "approach", "turn-ccw": "yaw_rate_deg_s", "turn-cw": "yaw_rate_deg_s"}
+from tensegrity_bench.evaluation.results import ResultsError, read_results
+from tensegrity_bench.leaderboard import score_of
 
 
 def headline(path: Path) -> dict[str, tuple[float, float, float]]:
-    """Cell key -> (mean, ci_low, ci_high) of the cell's headline metric."""
+    """Cell key -> (mean, ci_low, ci_high) of the cell's board score metric, signed (higher is better)."""
     try:
-        cells: list[dict[str, Any]] = json.loads(path.read_text())["cells"]
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise SystemExit(f"{path}: expected a tbench results file with 'cells' ({type(err).__name__})") from None
+        results = read_results(path)
+    except ResultsError as err:
+        raise SystemExit(f"expected a tbench results file: {err}") from None
     out = {}
-    for cell in cells:
-        metric = HEADLINE.get(cell["task"])
-        if metric is not None and metric in cell["metrics"]:
-            m = cell["metrics"][metric]
-            out[cell["key"]] = (m["mean"], m["ci_low"], m["ci_high"])
+    for cell in results.cells:
+        metric, sign = score_of(cell.task)
+        if metric in cell.metrics:
+            mean, low, high = cell.metrics[metric].floats()
+            out[cell.key] = (mean, low, high) if sign > 0 else (-mean, -high, -low)
     return out
 
 

@@ -113,9 +113,11 @@ def grid_table(results: Path = ROOT / "results") -> str:
 
 def _span(page: str, where: Path) -> tuple[int, int]:
     """Where the table lies in the page: from the end of the opening marker to the closing one."""
-    if START not in page or END not in page[page.index(START) :]:
+    opening = page.find(START)
+    closing = page.find(END, opening) if opening >= 0 else -1
+    if closing < 0:
         raise SystemExit(f"{where}: expected the markers {START} ... --> and {END}")
-    return page.index("-->", page.index(START)) + len("-->"), page.index(END, page.index(START))
+    return page.index("-->", opening) + len("-->"), closing
 
 
 def held_table(page: str, where: Path = PAGE) -> str:
