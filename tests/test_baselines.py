@@ -80,6 +80,39 @@ def test_fused_sac_updates_equal_the_torch_path() -> None:
     assert all(torch.allclose(a, b, rtol=1e-5, atol=1e-6) for a, b in zip(*params, strict=True))
 
 
+def _agent_state(agent: SACAgent) -> list[torch.Tensor]:
+    nets = (agent.actor, agent.critic, agent.critic_target)
+    tensors = [p.detach() for net in nets for p in net.parameters()] + [agent.log_alpha.detach()]
+    for opt in (agent.opt_q, agent.opt_pi, agent.opt_alpha):
+        tensors += [t for state in opt.state.values() for t in (state["exp_avg"], state["exp_avg_sq"], state["step"])]
+    return tensors
+
+
+@pytest.mark.parametrize(("algo", "layers"), [("m-sac", 2), ("g-sac", 1), ("g-sac", 2), ("g-sac", 3)])
+def test_hand_written_gradients_give_the_bits_of_autograd(algo: str, layers: int) -> None:
+    """25 updates from the same seeds and batches (some terminal): every parameter, Adam moment and
+    step count, and every loss, equal bit for bit between ``update`` and the autograd ``update_reference``."""
+    env = gym.make("tbench/Tracking-v1", bars=3)
+    buffer = ReplayBuffer(300, 38, 6)
+    gen = np.random.default_rng(0)
+    for _ in range(300):
+        buffer.add(gen.normal(size=38), gen.uniform(-1, 1, 6), gen.normal(), gen.normal(size=38), gen.random() < 0.1)
+    runs = []
+    for reference in (False, True):
+        torch.manual_seed(0)
+        agent = SACAgent(SACConfig(algo=algo, layers=layers), env)
+        update = agent.update_reference if reference else agent.update
+        initial = [t.clone() for t in _agent_state(agent)]
+        rng = np.random.default_rng(1)
+        losses = [update(buffer.sample(128, rng)) for _ in range(25)]
+        runs.append((_agent_state(agent), [torch.cat([v.reshape(-1) for v in step.values()]) for step in losses]))
+    (state, losses), (state_ref, losses_ref) = runs
+    assert len(state) == len(state_ref) and int(state[-1]) == 25  # Adam took every step on both sides
+    assert all(torch.equal(a, b) for a, b in zip(state, state_ref, strict=True))
+    assert all(torch.equal(a, b) for a, b in zip(losses, losses_ref, strict=True))
+    assert not any(torch.equal(a, b) for a, b in zip(initial, state, strict=False))  # every parameter has moved
+
+
 def test_fused_edge_block_is_skipped_where_it_does_not_apply() -> None:
     x = torch.zeros(2, 3, 4)
     assert edge_kernel.applies(x, x) and not edge_kernel.applies(x.double(), x)

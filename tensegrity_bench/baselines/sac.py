@@ -1,14 +1,13 @@
 """Soft Actor-Critic, one core for G-SAC (graph actor) and M-SAC (MLP actor), paper Tables I-II.
 
-Read top to bottom: the config, the agent (sampling, one update), the training loop with curve,
-checkpoints and resume, and the export to a policy file. Shared pieces live in their own modules
-(networks, replay, graph_batch, rundir).
+Read top to bottom: the config, the agent (sampling, one update with hand-written gradients and its
+autograd reference), the training loop with curve, checkpoints and resume, and the export to a policy
+file. Shared pieces live in their own modules (networks, grads, replay, graph_batch, rundir).
 """
 
 from __future__ import annotations
 
 import copy
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,15 +22,13 @@ from torch.nn import functional as F
 
 from tensegrity_bench import __version__
 from tensegrity_bench.baselines import device as devices
-from tensegrity_bench.baselines import rundir
+from tensegrity_bench.baselines import grads, rundir
 from tensegrity_bench.baselines.graph_batch import GraphFeaturizer
 from tensegrity_bench.baselines.networks import GraphActor, GraphPlan, MLPActor, TwinCritic
 from tensegrity_bench.baselines.replay import ReplayBuffer
 from tensegrity_bench.baselines.rundir import Bars, Fraction, Layers
 from tensegrity_bench.envs import make
 from tensegrity_bench.policy import PolicyMeta, save_policy, torchscript
-
-LOG_2 = math.log(2.0)
 
 
 @dataclass
@@ -140,14 +137,8 @@ class SACAgent:
 
     def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """tanh-squashed Gaussian action and its log-probability (with the tanh Jacobian)."""
-        mu, log_std = self.actor(obs)
-        std = log_std.exp()
-        noise = torch.randn_like(mu)
-        u = mu + std * noise
-        # log N(u; mu, std) - log(1 - tanh(u)^2), the latter as 2 (log 2 - u - softplus(-2u)) for stability
-        log_prob = -0.5 * noise.square() - log_std - 0.5 * math.log(2 * math.pi)
-        log_prob = log_prob - 2.0 * (LOG_2 - u - F.softplus(-2.0 * u))
-        return torch.tanh(u), log_prob.sum(dim=-1)
+        s = grads.squashed_gaussian(*self.actor(obs))
+        return s.action, s.log_prob
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
@@ -157,16 +148,57 @@ class SACAgent:
         return action.cpu().numpy()
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
-        """One gradient step of critic, actor and temperature, then the Polyak update (no .item())."""
-        if self.device.type != "cpu":
-            batch = tuple(t.to(self.device, non_blocking=True) for t in batch)
-        obs, action, reward, next_obs, terminated = batch
-        cfg = self.config
+        """One gradient step of critic, actor and temperature, then the Polyak update (no .item()).
+
+        Gradients are written by hand (``grads``), except the G-SAC actor's own backward: the same
+        kernels and the same bits as :meth:`update_reference`, at a fraction of autograd's overhead.
+        """
+        obs, action, reward, next_obs, terminated = self._on_device(batch)
+        batch_size = obs.shape[0]
+        with torch.no_grad():
+            alpha = self.log_alpha.exp()
+            y = self._target(reward, next_obs, terminated, alpha)
+            q, saved = grads.critic_forward(self.critic, obs, action)
+            error = q - y
+            loss_q = error.square().mean(dim=1).sum()
+            grad_q = grads.critic_backward(self.critic, (2.0 * error) * (1.0 / batch_size), saved)
+            for p, g in zip(self._critic_params, grad_q, strict=True):
+                p.grad = g
+            grads.adam_step((self.opt_q,))
+
+            if isinstance(self.actor, MLPActor):
+                mu, log_std, actor_pass = grads.mlp_actor_forward(self.actor, obs)
+            else:  # the graph actor's backward stays on autograd
+                with torch.enable_grad():
+                    mu, log_std = self.actor(obs)
+            s = grads.squashed_gaussian(mu.detach(), log_std.detach())
+            q_pi, critic_pass = grads.critic_forward(self.critic, obs, s.action)
+            min_q, head = q_pi.min(dim=0)
+            loss_pi = (alpha * s.log_prob - min_q).mean()
+            grad_mean = torch.ones((), device=obs.device).expand(batch_size) / batch_size  # d mean / d item
+            grad_q_pi = torch.zeros_like(q_pi).scatter_(0, head.unsqueeze(0), -grad_mean.unsqueeze(0))
+            grad_x = grads.critic_input_grad(self.critic, grad_q_pi, critic_pass)
+            grad_mu, grad_log_std = grads.squashed_gaussian_backward(s, grad_x[:, obs.shape[1] :], grad_mean * alpha)
+            if isinstance(self.actor, MLPActor):
+                grad_pi = grads.mlp_actor_backward(self.actor, grad_mu, grad_log_std, actor_pass)
+                for p, g in zip(self.actor.parameters(), grad_pi, strict=True):
+                    p.grad = g
+            else:
+                self.opt_pi.zero_grad(set_to_none=True)
+                torch.autograd.backward((mu, log_std), (grad_mu, grad_log_std))
+
+            # d/d log_alpha of -(log_alpha (logp + target)).mean()
+            self.log_alpha.grad = ((-grad_mean) * (s.log_prob + self.target_entropy)).sum(0, keepdim=True)
+            grads.adam_step((self.opt_pi, self.opt_alpha))
+            torch._foreach_lerp_(self._target_params, self._critic_params, self.config.tau)  # type: ignore[arg-type]
+        return {"loss_q": loss_q, "loss_pi": loss_pi, "alpha": alpha}
+
+    def update_reference(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
+        """:meth:`update` through autograd and ``Adam.step``: the reference tests and benchmarks compare to."""
+        obs, action, reward, next_obs, terminated = self._on_device(batch)
         alpha = self.log_alpha.detach().exp()
         with torch.no_grad():
-            next_action, next_logp = self.sample(next_obs)
-            target_q = self.critic_target(next_obs, next_action).min(dim=0).values - alpha * next_logp
-            y = reward + cfg.gamma * (1.0 - terminated) * target_q
+            y = self._target(reward, next_obs, terminated, alpha)
         q = self.critic(obs, action)
         loss_q = (q - y).square().mean(dim=1).sum()
         self.opt_q.zero_grad(set_to_none=True)
@@ -187,8 +219,21 @@ class SACAgent:
         self.opt_alpha.step()
 
         with torch.no_grad():
-            torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)  # type: ignore[arg-type]
+            torch._foreach_lerp_(self._target_params, self._critic_params, self.config.tau)  # type: ignore[arg-type]
         return {"loss_q": loss_q.detach(), "loss_pi": loss_pi.detach(), "alpha": alpha}
+
+    def _on_device(self, batch: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, ...]:
+        if self.device.type == "cpu":
+            return batch
+        return tuple(t.to(self.device, non_blocking=True) for t in batch)
+
+    def _target(
+        self, reward: torch.Tensor, next_obs: torch.Tensor, terminated: torch.Tensor, alpha: torch.Tensor
+    ) -> torch.Tensor:
+        """The soft Bellman target r + gamma (1 - done) (min Q'(s', a') - alpha log pi(a'|s')), no grad."""
+        next_action, next_logp = self.sample(next_obs)
+        target_q = self.critic_target(next_obs, next_action).min(dim=0).values - alpha * next_logp
+        return reward + self.config.gamma * (1.0 - terminated) * target_q
 
     def state_dict(self) -> dict[str, Any]:
         return {

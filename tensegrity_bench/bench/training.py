@@ -1,4 +1,7 @@
-"""Training-speed benchmark: G-SAC-2 (fused, torch-only and naive actor), M-SAC and Stable-Baselines3 SAC.
+"""Training-speed benchmark: G-SAC-2 (fused, torch-only and naive actor), M-SAC, Stable-Baselines3 SAC.
+
+G-SAC-2 and M-SAC also run with their autograd reference update (``SACAgent.update_reference``), the
+same bits as the hand-written gradients the training uses, to show what those save.
 
 Every side runs the same env (3-bar Tracking-v1, flat observations) with the same settings (batch 128,
 one update per env step, 2 x 128 networks) in this one process, one after the other, after an
@@ -32,13 +35,21 @@ INFERENCE_SAMPLES = 1000
 
 
 def _sac_steps_per_s(
-    algo: str, steps: int, naive: bool = False, layers: int = 2, fused: bool = True, device: str = "cpu"
+    algo: str,
+    steps: int,
+    naive: bool = False,
+    layers: int = 2,
+    fused: bool = True,
+    device: str = "cpu",
+    autograd: bool = False,
 ) -> float:
+    """Env steps/s of one SAC side; ``autograd``: through ``update_reference`` (autograd, ``Adam.step``)."""
     env = gym.make(ENV_ID, bars=3)
     agent = SACAgent(SACConfig(algo=algo, layers=layers, device=device), env, naive=naive)
     if algo == "g-sac":
         actor: Any = agent.actor
         actor.actor.fused &= fused
+    update = agent.update_reference if autograd else agent.update
     buffer = ReplayBuffer.for_env(WARMUP_STEPS + steps + 1, env)
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=0)
@@ -51,7 +62,7 @@ def _sac_steps_per_s(
             buffer.add(obs, action, float(reward), next_obs, terminated)
             obs = env.reset()[0] if terminated or truncated else next_obs
             if buffer.size >= 256:
-                agent.update(buffer.sample(128, rng))
+                update(buffer.sample(128, rng))
 
     run(WARMUP_STEPS)
     start = time.perf_counter()
@@ -195,7 +206,9 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
         "gsac2_steps_per_s": _sac_steps_per_s("g-sac", steps, device=device),
         "gsac2_unfused_steps_per_s": _sac_steps_per_s("g-sac", steps, fused=False, device=device),
         "gsac2_naive_steps_per_s": _sac_steps_per_s("g-sac", steps, naive=True, device=device),
+        "gsac2_autograd_steps_per_s": _sac_steps_per_s("g-sac", steps, device=device, autograd=True),
         "msac_steps_per_s": _sac_steps_per_s("m-sac", steps, device=device),
+        "msac_autograd_steps_per_s": _sac_steps_per_s("m-sac", steps, device=device, autograd=True),
         "sb3_sac_steps_per_s": _sb3_sac_steps_per_s(steps, device),
     }
     out.update(_update_floor(steps))
@@ -204,6 +217,8 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
     torch.set_num_threads(threads)
     out["gsac2_vs_naive"] = out["gsac2_steps_per_s"] / out["gsac2_naive_steps_per_s"]
     out["gsac2_vs_unfused"] = out["gsac2_steps_per_s"] / out["gsac2_unfused_steps_per_s"]
+    out["gsac2_vs_autograd"] = out["gsac2_steps_per_s"] / out["gsac2_autograd_steps_per_s"]
+    out["msac_vs_autograd"] = out["msac_steps_per_s"] / out["msac_autograd_steps_per_s"]
     out["gsac2_vs_sb3_sac"] = out["gsac2_steps_per_s"] / out["sb3_sac_steps_per_s"]
     out["msac_vs_sb3_sac"] = out["msac_steps_per_s"] / out["sb3_sac_steps_per_s"]
     out["steps"], out["threads"], out["device"] = steps, threads, device

@@ -92,7 +92,7 @@ def bench(
     ] = "cpu",
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
 ) -> None:
-    """Training steps/s of G-SAC-2 (fast vs naive actor) and M-SAC vs SB3 SAC, side by side in this run.
+    """Training steps/s of G-SAC-2 (fast vs naive actor, vs autograd update) and M-SAC vs SB3 SAC, side by side.
 
     Also one G-SAC-2 update against its matmul floor (the update's own matrix products replayed
     alone at their shapes) and the policy file's single-observation inference p50, both on the CPU.
@@ -122,7 +122,11 @@ def bench(
         ("G-SAC-2 naive edge-MLP steps/s", f"{result['gsac2_naive_steps_per_s']:.1f}", ""),
         ("  ratio G-SAC-2 / without the block", f"{result['gsac2_vs_unfused']:.2f}x", ""),
         ("  ratio G-SAC-2 / naive", f"{result['gsac2_vs_naive']:.2f}x", ""),
+        ("G-SAC-2 with the autograd update", f"{result['gsac2_autograd_steps_per_s']:.1f}", "same bits"),
+        ("  ratio G-SAC-2 / autograd update", f"{result['gsac2_vs_autograd']:.2f}x", ""),
         ("M-SAC steps/s", f"{result['msac_steps_per_s']:.1f}", ""),
+        ("M-SAC with the autograd update", f"{result['msac_autograd_steps_per_s']:.1f}", "same bits"),
+        ("  ratio M-SAC / autograd update", f"{result['msac_vs_autograd']:.2f}x", ""),
         ("SB3 SAC steps/s", f"{result['sb3_sac_steps_per_s']:.1f}", ""),
         ("  ratio G-SAC-2 / SB3 SAC", f"{result['gsac2_vs_sb3_sac']:.2f}x", ">= 1x"),
         ("  ratio M-SAC / SB3 SAC", f"{result['msac_vs_sb3_sac']:.2f}x", ">= 3x"),
