@@ -21,6 +21,7 @@ torch deprecates torch.jit; TorchScript stays this project's PyTorch format whil
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import os
 import warnings
@@ -239,9 +240,14 @@ def save_policy(
                 if example is None:
                     raise
                 scripted = torch.jit.trace(module, example)
+    # Saved to memory first: torch names the archive's folder after the file it writes, and the
+    # temporary file's random name would make the same policy differ in its bytes.
+    data = io.BytesIO()
+    with torchscript():
+        torch.jit.save(scripted, data, _extra_files={META_FILE: json.dumps(asdict(meta), sort_keys=True)})
     out = Path(path)
-    with atomic_path(out) as tmp, torchscript():
-        torch.jit.save(scripted, str(tmp), _extra_files={META_FILE: json.dumps(asdict(meta), sort_keys=True)})
+    with atomic_path(out) as tmp:
+        tmp.write_bytes(data.getvalue())
     return out
 
 

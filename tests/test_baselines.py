@@ -420,8 +420,11 @@ def test_export_helpers_for_sb3_and_plain_modules(tmp_path: Path) -> None:
     expected, _ = model.predict(obs, deterministic=True)
     assert np.allclose(policy.act(obs[None])[0], expected, atol=1e-5)
     module = torch.nn.Sequential(torch.nn.Linear(38, 6), torch.nn.Tanh())
-    plain = Policy(save_policy(module, tmp_path / "plain.pt", PolicyMeta("flat", "tracking", 3, "custom", "plain")))
+    meta = PolicyMeta("flat", "tracking", 3, "custom", "plain")
+    plain = Policy(save_policy(module, tmp_path / "plain.pt", meta))
     assert plain.meta.algo == "custom"
+    # the same policy gives the same bytes, whatever the file's (or its temporary file's) name
+    assert save_policy(module, tmp_path / "again.pt", meta).read_bytes() == (tmp_path / "plain.pt").read_bytes()
 
 
 @pytest.mark.parametrize(
