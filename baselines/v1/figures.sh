@@ -43,3 +43,11 @@ plot grid_robustness_s0.png robustness results/v1/robustness-{g-sac-2,m-sac}-3ba
 # ... and over every seed of both that has landed (mean and min-max over seeds).
 # shellcheck disable=SC2046  # word-split on purpose: one results file per landed seed
 plot grid_robustness_seeds.png robustness $(landed results/v1/robustness-{g-sac-2,m-sac}-3bar-s[0-9]-300k.json)
+# The depth ablation (tracking, 1, 2 and 3 message-passing layers): learning curves of every landed
+# seed, once a G-SAC-1 or G-SAC-3 run has landed beside G-SAC-2's.
+if [ -n "$(landed $runs/g-sac-{1,3}-tracking-3bar-s[0-9]-300k)" ]; then
+  # shellcheck disable=SC2046  # word-split on purpose: one run directory per landed seed
+  plot grid_depth_ablation.png curves $(landed $runs/g-sac-{1,2,3}-tracking-3bar-s[0-9]-300k)
+else
+  echo "not yet:   $FIGURES/grid_depth_ablation.png (no G-SAC-1 or G-SAC-3 run has landed)"
+fi

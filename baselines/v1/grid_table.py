@@ -24,7 +24,7 @@ from tensegrity_bench.atomic import atomic_path
 ROOT = Path(__file__).resolve().parents[2]
 PAGE = ROOT / "results" / "README.md"
 START, END = "<!-- grid-table:", "<!-- /grid-table -->"
-ALGOS = {"g-sac-2": "G-SAC-2", "m-sac": "M-SAC", "td3": "TD3", "ppo": "PPO"}
+ALGOS = {"g-sac-2": "G-SAC-2", "m-sac": "M-SAC", "td3": "TD3", "ppo": "PPO", "g-sac-1": "G-SAC-1", "g-sac-3": "G-SAC-3"}
 TASKS = ("tracking", "turn-ccw", "turn-cw")
 SNAPSHOTS = (100, 200, 300)
 NAME = re.compile(

@@ -1,7 +1,8 @@
 """Training-speed benchmark: G-SAC-2 (fused, torch-only and naive actor), M-SAC, Stable-Baselines3 SAC.
 
-G-SAC-2 and M-SAC also run with their autograd reference update (``SACAgent.update_reference``), the
-same bits as the hand-written gradients the training uses, to show what those save.
+The hand-written gradients of the SAC update against its autograd reference
+(``SACAgent.update_reference``, the same bits): G-SAC-2's and M-SAC's median update times, the two
+updates interleaved on the same batches.
 
 Every side runs the same env (3-bar Tracking-v1, flat observations) with the same settings (batch 128,
 one update per env step, 2 x 128 networks) in this one process, one after the other, after an
@@ -35,21 +36,13 @@ INFERENCE_SAMPLES = 1000
 
 
 def _sac_steps_per_s(
-    algo: str,
-    steps: int,
-    naive: bool = False,
-    layers: int = 2,
-    fused: bool = True,
-    device: str = "cpu",
-    autograd: bool = False,
+    algo: str, steps: int, naive: bool = False, layers: int = 2, fused: bool = True, device: str = "cpu"
 ) -> float:
-    """Env steps/s of one SAC side; ``autograd``: through ``update_reference`` (autograd, ``Adam.step``)."""
     env = gym.make(ENV_ID, bars=3)
     agent = SACAgent(SACConfig(algo=algo, layers=layers, device=device), env, naive=naive)
     if algo == "g-sac":
         actor: Any = agent.actor
         actor.actor.fused &= fused
-    update = agent.update_reference if autograd else agent.update
     buffer = ReplayBuffer.for_env(WARMUP_STEPS + steps + 1, env)
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=0)
@@ -62,7 +55,7 @@ def _sac_steps_per_s(
             buffer.add(obs, action, float(reward), next_obs, terminated)
             obs = env.reset()[0] if terminated or truncated else next_obs
             if buffer.size >= 256:
-                update(buffer.sample(128, rng))
+                agent.update(buffer.sample(128, rng))
 
     run(WARMUP_STEPS)
     start = time.perf_counter()
@@ -137,6 +130,44 @@ def _update_floor(steps: int) -> dict[str, float]:
     }
 
 
+def _vs_autograd(algo: str, key: str, updates: int, device: str) -> dict[str, float]:
+    """The update's median time against the autograd reference's, one after the other on the same batches.
+
+    Two agents from one seed, each update of one followed by the same update of the other (the same
+    bits), so the machine's drift falls on both sides alike; 10 untimed updates first.
+    """
+    env = gym.make(ENV_ID, bars=3)
+    agents = []
+    for _ in range(2):
+        torch.manual_seed(0)
+        agents.append(SACAgent(SACConfig(algo=algo, device=device), env))
+    hand, reference = agents[0].update, agents[1].update_reference
+    buffer = ReplayBuffer.for_env(WARMUP_STEPS, env)
+    obs, _ = env.reset(seed=0)
+    for _ in range(WARMUP_STEPS):
+        action = env.action_space.sample()
+        next_obs, reward, terminated, truncated, _ = env.step(action)
+        buffer.add(obs, action, float(reward), next_obs, terminated)
+        obs = env.reset()[0] if terminated or truncated else next_obs
+    rng = np.random.default_rng(0)
+    times: tuple[list[float], list[float]] = ([], [])
+    for k in range(10 + updates):
+        batch = buffer.sample(128, rng)
+        for update, samples in ((hand, times[0]), (reference, times[1])):
+            start = time.perf_counter()
+            update(batch)
+            if device != "cpu":
+                torch.cuda.synchronize()
+            if k >= 10:
+                samples.append(time.perf_counter() - start)
+    ms, ms_reference = 1e3 * median(times[0]), 1e3 * median(times[1])
+    return {
+        f"{key}_hand_update_ms": ms,
+        f"{key}_autograd_update_ms": ms_reference,
+        f"{key}_vs_autograd": ms_reference / ms,
+    }
+
+
 def _sb3_sac_steps_per_s(steps: int, device: str = "cpu") -> float:
     from stable_baselines3 import SAC
 
@@ -206,19 +237,17 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
         "gsac2_steps_per_s": _sac_steps_per_s("g-sac", steps, device=device),
         "gsac2_unfused_steps_per_s": _sac_steps_per_s("g-sac", steps, fused=False, device=device),
         "gsac2_naive_steps_per_s": _sac_steps_per_s("g-sac", steps, naive=True, device=device),
-        "gsac2_autograd_steps_per_s": _sac_steps_per_s("g-sac", steps, device=device, autograd=True),
         "msac_steps_per_s": _sac_steps_per_s("m-sac", steps, device=device),
-        "msac_autograd_steps_per_s": _sac_steps_per_s("m-sac", steps, device=device, autograd=True),
         "sb3_sac_steps_per_s": _sb3_sac_steps_per_s(steps, device),
     }
     out.update(_update_floor(steps))
+    out.update(_vs_autograd("g-sac", "gsac2", max(20, steps // 5), device))
+    out.update(_vs_autograd("m-sac", "msac", steps, device))
     torch.set_num_threads(1)
     out.update(_inference_p50_us())
     torch.set_num_threads(threads)
     out["gsac2_vs_naive"] = out["gsac2_steps_per_s"] / out["gsac2_naive_steps_per_s"]
     out["gsac2_vs_unfused"] = out["gsac2_steps_per_s"] / out["gsac2_unfused_steps_per_s"]
-    out["gsac2_vs_autograd"] = out["gsac2_steps_per_s"] / out["gsac2_autograd_steps_per_s"]
-    out["msac_vs_autograd"] = out["msac_steps_per_s"] / out["msac_autograd_steps_per_s"]
     out["gsac2_vs_sb3_sac"] = out["gsac2_steps_per_s"] / out["sb3_sac_steps_per_s"]
     out["msac_vs_sb3_sac"] = out["msac_steps_per_s"] / out["sb3_sac_steps_per_s"]
     out["steps"], out["threads"], out["device"] = steps, threads, device

@@ -92,10 +92,11 @@ def bench(
     ] = "cpu",
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
 ) -> None:
-    """Training steps/s of G-SAC-2 (fast vs naive actor, vs autograd update) and M-SAC vs SB3 SAC, side by side.
+    """Training steps/s of G-SAC-2 (fast vs naive actor) and M-SAC vs SB3 SAC, side by side in this run.
 
     Also one G-SAC-2 update against its matmul floor (the update's own matrix products replayed
-    alone at their shapes) and the policy file's single-observation inference p50, both on the CPU.
+    alone at their shapes) and the policy file's single-observation inference p50, both on the CPU,
+    and the G-SAC-2 and M-SAC updates against their autograd reference (the same bits).
     """
     from tensegrity_bench.baselines.device import check_device
     from tensegrity_bench.bench.training import measure
@@ -122,11 +123,7 @@ def bench(
         ("G-SAC-2 naive edge-MLP steps/s", f"{result['gsac2_naive_steps_per_s']:.1f}", ""),
         ("  ratio G-SAC-2 / without the block", f"{result['gsac2_vs_unfused']:.2f}x", ""),
         ("  ratio G-SAC-2 / naive", f"{result['gsac2_vs_naive']:.2f}x", ""),
-        ("G-SAC-2 with the autograd update", f"{result['gsac2_autograd_steps_per_s']:.1f}", "same bits"),
-        ("  ratio G-SAC-2 / autograd update", f"{result['gsac2_vs_autograd']:.2f}x", ""),
         ("M-SAC steps/s", f"{result['msac_steps_per_s']:.1f}", ""),
-        ("M-SAC with the autograd update", f"{result['msac_autograd_steps_per_s']:.1f}", "same bits"),
-        ("  ratio M-SAC / autograd update", f"{result['msac_vs_autograd']:.2f}x", ""),
         ("SB3 SAC steps/s", f"{result['sb3_sac_steps_per_s']:.1f}", ""),
         ("  ratio G-SAC-2 / SB3 SAC", f"{result['gsac2_vs_sb3_sac']:.2f}x", ">= 1x"),
         ("  ratio M-SAC / SB3 SAC", f"{result['msac_vs_sb3_sac']:.2f}x", ">= 3x"),
@@ -137,6 +134,12 @@ def bench(
             f"{result['gsac2_update_matmul_gflop']:.3f} GFLOP at {result['gemm_gflop_per_s']:.0f} GFLOP/s",
         ),
         ("  ratio update / matmul floor", f"{result['gsac2_update_vs_floor']:.2f}x", "<= 1.5x"),
+        ("G-SAC-2 update, interleaved with autograd's", f"{result['gsac2_hand_update_ms']:.2f} ms", ""),
+        ("  the autograd reference (same bits)", f"{result['gsac2_autograd_update_ms']:.2f} ms", ""),
+        ("  ratio autograd / hand-written", f"{result['gsac2_vs_autograd']:.2f}x", ""),
+        ("M-SAC update, interleaved with autograd's", f"{result['msac_hand_update_ms']:.2f} ms", ""),
+        ("  the autograd reference (same bits)", f"{result['msac_autograd_update_ms']:.2f} ms", ""),
+        ("  ratio autograd / hand-written", f"{result['msac_vs_autograd']:.2f}x", ""),
         ("G-SAC-2 inference p50 (1 obs)", f"{result['inference_p50_us']:.0f} us", "<= 100 us"),
         ("  the same policy as ONNX", f"{result['inference_onnx_p50_us']:.0f} us", "ONNX Runtime, 1 thread"),
     ]
