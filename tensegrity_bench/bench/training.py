@@ -87,18 +87,24 @@ def _matmul_flop(func: Any, args: tuple[Any, ...]) -> float:
     return 2.0 * batch * a.shape[-2] * a.shape[-1] * b.shape[-1]
 
 
-def _update_floor(steps: int) -> dict[str, float]:
-    """One G-SAC-2 update's measured time against the time of its own matrix products alone."""
-    env = gym.make(ENV_ID, bars=3)
-    agent = SACAgent(SACConfig(algo="g-sac"), env)
+def _random_transitions(env: gym.Env) -> ReplayBuffer:
+    """A buffer of WARMUP_STEPS transitions under uniform random actions: the timed updates' batches."""
     buffer = ReplayBuffer.for_env(WARMUP_STEPS, env)
-    rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=0)
     for _ in range(WARMUP_STEPS):
         action = env.action_space.sample()
         next_obs, reward, terminated, truncated, _ = env.step(action)
         buffer.add(obs, action, float(reward), next_obs, terminated)
         obs = env.reset()[0] if terminated or truncated else next_obs
+    return buffer
+
+
+def _update_floor(steps: int) -> dict[str, float]:
+    """One G-SAC-2 update's measured time against the time of its own matrix products alone."""
+    env = gym.make(ENV_ID, bars=3)
+    agent = SACAgent(SACConfig(algo="g-sac"), env)
+    buffer = _random_transitions(env)
+    rng = np.random.default_rng(0)
     batches = [buffer.sample(128, rng) for _ in range(steps)]
     for batch in batches[:20]:
         agent.update(batch)
@@ -142,13 +148,7 @@ def _vs_autograd(algo: str, key: str, updates: int, device: str) -> dict[str, fl
         torch.manual_seed(0)
         agents.append(SACAgent(SACConfig(algo=algo, device=device), env))
     hand, reference = agents[0].update, agents[1].update_reference
-    buffer = ReplayBuffer.for_env(WARMUP_STEPS, env)
-    obs, _ = env.reset(seed=0)
-    for _ in range(WARMUP_STEPS):
-        action = env.action_space.sample()
-        next_obs, reward, terminated, truncated, _ = env.step(action)
-        buffer.add(obs, action, float(reward), next_obs, terminated)
-        obs = env.reset()[0] if terminated or truncated else next_obs
+    buffer = _random_transitions(env)
     rng = np.random.default_rng(0)
     times: tuple[list[float], list[float]] = ([], [])
     for k in range(10 + updates):
