@@ -113,6 +113,16 @@ def test_hand_written_gradients_give_the_bits_of_autograd(algo: str, layers: int
     assert not any(torch.equal(a, b) for a, b in zip(initial, state, strict=False))  # every parameter has moved
 
 
+def test_adam_step_refuses_optimizers_it_cannot_fuse() -> None:
+    from tensegrity_bench.baselines.grads import adam_step
+
+    a, b = torch.nn.Linear(2, 2), torch.nn.Linear(2, 2)
+    with pytest.raises(ValueError, match="the same lr"):
+        adam_step((torch.optim.Adam(a.parameters(), lr=1e-3), torch.optim.Adam(b.parameters(), lr=3e-4)))
+    with pytest.raises(ValueError, match="without amsgrad"):
+        adam_step((torch.optim.Adam(a.parameters(), amsgrad=True, fused=True),))
+
+
 def test_fused_edge_block_is_skipped_where_it_does_not_apply() -> None:
     x = torch.zeros(2, 3, 4)
     assert edge_kernel.applies(x, x) and not edge_kernel.applies(x.double(), x)

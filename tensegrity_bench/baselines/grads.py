@@ -150,14 +150,20 @@ def adam_step(optimizers: tuple[torch.optim.Adam, ...]) -> None:
     The same two kernels ``Adam(fused=True).step`` runs per optimizer, once for all of them; the
     first step goes through ``step`` itself, which creates the optimizer state.
     """
+    keys = ("lr", "betas", "eps", "weight_decay", "amsgrad", "maximize", "fused", "decoupled_weight_decay")
+    groups = [group for opt in optimizers for group in opt.param_groups]
+    if len(groups) != len(optimizers) or len({tuple(g[k] for k in keys) for g in groups}) != 1:
+        raise ValueError(f"adam_step needs one param group per optimizer, all with the same {', '.join(keys)}")
+    group = groups[0]
+    if group["amsgrad"] or group["maximize"] or group["decoupled_weight_decay"] or not group["fused"]:
+        raise ValueError("adam_step runs fused Adam without amsgrad, maximize or decoupled weight decay")
     if any(not opt.state for opt in optimizers):
         for opt in optimizers:
             opt.step()
         return
     params, grads, exp_avgs, exp_avg_sqs, steps = [], [], [], [], []
     for opt in optimizers:
-        (group,) = opt.param_groups
-        for p in group["params"]:
+        for p in opt.param_groups[0]["params"]:
             state = opt.state[p]
             params.append(p)
             grads.append(p.grad)
