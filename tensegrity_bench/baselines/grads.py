@@ -1,13 +1,14 @@
 """Hand-written backward passes of the SAC update: twin critic, MLP actor, squashed Gaussian; one Adam step.
 
-A SAC update of 128 x 128 networks runs about a hundred kernels, and autograd spends more time around
-them than in them (graph nodes, gradient buffers, zero-filled slice gradients, three optimizer
-``step`` calls). These functions run the kernels autograd's derivative formulas run, with the same
-operand layouts (``addmm``/``bmm`` on the same transposed views, ``threshold_backward``,
-``softplus_backward``, ``tanh_backward``), and add each gradient's contributions in the order
-autograd's engine adds them, so :meth:`SACAgent.update` gives the same bits as the autograd
-:meth:`SACAgent.update_reference` (tests compare parameters and optimizer states after many updates).
-Only the G-SAC actor's own backward (the graph network, with its compiled edge block) stays on autograd.
+A SAC update of 128 x 128 networks runs about a hundred small kernels, and autograd adds bookkeeping
+around each (graph nodes, gradient buffers, zero-filled slice gradients) and three optimizer ``step``
+calls: about a quarter of an M-SAC update on the 2-core machines ``tbench bench`` has run on. These
+functions run the kernels autograd's derivative formulas run, with the same operand layouts
+(``addmm``/``bmm`` on the same transposed views, ``threshold_backward``, ``softplus_backward``,
+``tanh_backward``), and add each gradient's contributions in the order autograd's engine adds them,
+so :meth:`SACAgent.update` gives the same bits as the autograd :meth:`SACAgent.update_reference`
+(tests compare parameters and optimizer states after many updates). Only the G-SAC actor's own
+backward (the graph network, with its compiled edge block) stays on autograd.
 """
 
 from __future__ import annotations
