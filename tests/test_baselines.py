@@ -61,13 +61,20 @@ def test_fused_edge_block_equals_the_torch_fast_path_and_the_naive_one(bars: int
     assert all(torch.allclose(a, b, rtol=1e-4, atol=1e-5) for a, b in zip(g_fused, g_naive, strict=True))
 
 
-def test_fused_sac_updates_equal_the_torch_path() -> None:
-    """30 G-SAC-2 updates from the same batches and seeds: the same parameters with and without the compiled block."""
-    env = gym.make("tbench/Tracking-v1", bars=3)
+def _random_buffer(terminal_share: float = 0.0) -> ReplayBuffer:
+    """300 random 3-bar transitions (obs 38, action 6), a ``terminal_share`` of them terminal."""
     buffer = ReplayBuffer(300, 38, 6)
     gen = np.random.default_rng(0)
     for _ in range(300):
-        buffer.add(gen.normal(size=38), gen.uniform(-1, 1, 6), gen.normal(), gen.normal(size=38), False)
+        obs, action, reward, next_obs = gen.normal(size=38), gen.uniform(-1, 1, 6), gen.normal(), gen.normal(size=38)
+        buffer.add(obs, action, reward, next_obs, terminal_share > 0 and gen.random() < terminal_share)
+    return buffer
+
+
+def test_fused_sac_updates_equal_the_torch_path() -> None:
+    """30 G-SAC-2 updates from the same batches and seeds: the same parameters with and without the compiled block."""
+    env = gym.make("tbench/Tracking-v1", bars=3)
+    buffer = _random_buffer()
     params = []
     for fused in (True, False):
         torch.manual_seed(0)
@@ -93,10 +100,7 @@ def test_hand_written_gradients_give_the_bits_of_autograd(algo: str, layers: int
     """25 updates from the same seeds and batches (some terminal): every parameter, Adam moment and
     step count, and every loss, equal bit for bit between ``update`` and the autograd ``update_reference``."""
     env = gym.make("tbench/Tracking-v1", bars=3)
-    buffer = ReplayBuffer(300, 38, 6)
-    gen = np.random.default_rng(0)
-    for _ in range(300):
-        buffer.add(gen.normal(size=38), gen.uniform(-1, 1, 6), gen.normal(), gen.normal(size=38), gen.random() < 0.1)
+    buffer = _random_buffer(terminal_share=0.1)
     runs = []
     for reference in (False, True):
         torch.manual_seed(0)
