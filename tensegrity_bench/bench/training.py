@@ -115,17 +115,12 @@ def _update_floor(steps: int) -> dict[str, float]:
         times.append(time.perf_counter() - start)
     with _RecordMatmuls() as record:
         agent.update(batches[0])
-    floor = 0.0
-    for func, args, kwargs in record.calls:
-        func(*args, **kwargs)
-        samples = []
-        for _ in range(max(20, steps // 10)):
-            start = time.perf_counter()
-            func(*args, **kwargs)
-            samples.append(time.perf_counter() - start)
-        floor += median(samples)
+    floor = _replay(record.calls, max(20, steps // 10))
     flop = sum(_matmul_flop(func, args) for func, args, _ in record.calls)
     update = median(times)
+    # what bf16 matmuls would buy (the update does not use them: they change the numerics)
+    bf16 = [(func, tuple(_bf16(a) for a in args), kwargs) for func, args, kwargs in record.calls]
+    floor_bf16 = _replay(bf16, max(20, steps // 10))
     return {
         "gsac2_update_ms": 1e3 * update,
         "gsac2_update_matmuls": len(record.calls),
@@ -133,7 +128,27 @@ def _update_floor(steps: int) -> dict[str, float]:
         "gsac2_matmul_floor_ms": 1e3 * floor,
         "gemm_gflop_per_s": flop / floor / 1e9,
         "gsac2_update_vs_floor": update / floor,
+        "gsac2_matmul_floor_bf16_ms": 1e3 * floor_bf16,
+        "gsac2_floor_fp32_vs_bf16": floor / floor_bf16,
     }
+
+
+def _bf16(x: Any) -> Any:
+    return x.bfloat16() if isinstance(x, torch.Tensor) and x.is_floating_point() else x
+
+
+def _replay(calls: list[tuple[Any, tuple[Any, ...], dict[str, Any]]], samples: int) -> float:
+    """Seconds of the recorded products replayed one by one: the sum of each one's median time."""
+    total = 0.0
+    for func, args, kwargs in calls:
+        func(*args, **kwargs)
+        times = []
+        for _ in range(samples):
+            start = time.perf_counter()
+            func(*args, **kwargs)
+            times.append(time.perf_counter() - start)
+        total += median(times)
+    return total
 
 
 def _vs_autograd(algo: str, key: str, updates: int, device: str) -> dict[str, float]:

@@ -134,6 +134,11 @@ def bench(
             f"{result['gsac2_update_matmul_gflop']:.3f} GFLOP at {result['gemm_gflop_per_s']:.0f} GFLOP/s",
         ),
         ("  ratio update / matmul floor", f"{result['gsac2_update_vs_floor']:.2f}x", "<= 1.5x"),
+        (
+            "  its matmuls with bf16 operands",
+            f"{result['gsac2_matmul_floor_bf16_ms']:.2f} ms",
+            f"{result['gsac2_floor_fp32_vs_bf16']:.2f}x faster than fp32 (not used)",
+        ),
         ("G-SAC-2 update, hand-written", f"{result['gsac2_hand_update_ms']:.2f} ms", ""),
         ("  autograd's, interleaved", f"{result['gsac2_autograd_update_ms']:.2f} ms", "same bits"),
         ("  ratio autograd / hand-written", f"{result['gsac2_vs_autograd']:.2f}x", ""),
