@@ -46,7 +46,13 @@ extend() {  # extend ALGO TASK: the seed-0 run continued from its 300k checkpoin
   # shellcheck disable=SC2053  # $ONLY is a pattern on purpose
   [[ $name == $ONLY ]] || return 0
   if [ ! -f "runs/v1/$name/config.json" ]; then
-    if [ ! -f "runs/v1/$base/policy.pt" ]; then echo "not yet:   $name (needs $base)"; return 0; fi
+    if [ ! -f "runs/v1/$base/policy.pt" ] || [ ! -f "runs/v1/$base/checkpoint/state.pt" ]; then
+      # The 300k checkpoint lives only on the machine that trained it; a resumed run equals one trained
+      # straight through (tests/test_baselines.py), so elsewhere the 1.5M run starts from step 0.
+      echo "from 0:    $name (no finished $base with its checkpoint on this machine)"
+      cell "$1" "$2" 0 $((5 * BUDGET)) "$BUDGET"
+      return 0
+    fi
     mkdir -p "runs/v1/$name"
     cp -r "runs/v1/$base/config.json" "runs/v1/$base/curve.csv" "runs/v1/$base/checkpoint" "runs/v1/$name/"
   fi
