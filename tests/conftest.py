@@ -20,16 +20,18 @@ EXPECTED_WARNINGS = (
 
 
 # Which of the two numerics classes seen so far this machine is in. The committed models' settled
-# poses and the recorded episodes that tests compare bit for bit were made on machines with AVX-512,
-# where numpy runs its AVX512_SKX loops; on AVX2-only machines the same code on the same inputs
-# differs in the last bits, which a settling simulation or a 200-step episode amplifies (checked on a
-# 2-core AMD EPYC with AVX2 only: the pre-v1 code and this one agree there bit for bit, and both
-# differ from the AVX-512 recordings). Reproducibility is bit-exact within a class only.
+# poses and the recorded episodes that tests compare bit for bit were made on Intel Xeons with AMX,
+# where numpy finds its AVX512_SPR target; elsewhere the same code on the same inputs differs in the
+# last bits, which a settling simulation or a 200-step episode amplifies. The other class, seen on a
+# 2-core AMD EPYC with AVX2 only (2026-12-20: the pre-v1 code and this one agree there bit for bit,
+# and both differ from the Xeon recordings) and on a 2-core AMD EPYC with AVX-512 but no AVX512_SPR
+# (2026-12-21: bit for bit the AVX2 recordings, so AVX-512 alone does not decide the class).
+# Reproducibility is bit-exact within a class only.
 try:
     from numpy._core._multiarray_umath import __cpu_features__ as CPU_FEATURES
 except ImportError:  # numpy < 2 names the module numpy.core
     from numpy.core._multiarray_umath import __cpu_features__ as CPU_FEATURES
-AVX512 = bool(CPU_FEATURES.get("AVX512_SKX"))
+XEON_NUMERICS = bool(CPU_FEATURES.get("AVX512_SPR"))
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -14,7 +14,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 import tensegrity_bench  # noqa: F401  (registers the ids)
 from tensegrity_bench.envs import ENV_IDS
 
-from .conftest import AVX512
+from .conftest import XEON_NUMERICS
 
 # The paper's reward constants (Sec. IV-C), written here rather than imported from the code under test.
 LAMBDA_1 = LAMBDA_2 = LAMBDA_TURN = 50.0
@@ -287,9 +287,10 @@ def test_v1_heading_is_v0_heading_plus_pi() -> None:
 
 # Final CoM, yaw and return of fixed action sequences, recorded with the code before v1 landed
 # (commit aa48be3): v1 must leave the v0 ids' physics, rewards and resets bit for bit as they were.
-# One recording per numerics class (conftest.AVX512): the AVX-512 one on the machines of that
-# commit, the AVX2 one on a 2-core AMD EPYC with AVX2 only (2026-12-20), by aa48be3's code on the
-# committed v0 model (the model this code loads; that commit generated it on the fly).
+# One recording per numerics class (conftest.XEON_NUMERICS): the `avx512` one on the Xeons of that
+# commit, the `avx2` one on a 2-core AMD EPYC with AVX2 only (2026-12-20), by aa48be3's code on the
+# committed v0 model (the model this code loads; that commit generated it on the fly); a 2-core AMD
+# EPYC with AVX-512 but no AVX512_SPR gives the `avx2` one bit for bit (2026-12-21).
 V0_REFERENCE = [
     (
         "tbench/Tracking-v0",
@@ -333,7 +334,7 @@ def test_v0_ids_reproduce_the_episodes_recorded_before_v1(
         _, reward, _, _, info = env.step(np.sin(0.05 * k + np.arange(6)).astype(np.float32))
         ret += reward
     got = (*info["com_xy"], info["yaw"], ret)
-    assert got == pytest.approx(avx512 if AVX512 else avx2, rel=1e-9, abs=1e-9)
+    assert got == pytest.approx(avx512 if XEON_NUMERICS else avx2, rel=1e-9, abs=1e-9)
     env.close()
 
 

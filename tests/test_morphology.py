@@ -23,7 +23,7 @@ from tensegrity_bench.generator.build import (
 from tensegrity_bench.generator.formfind import min_rod_clearance
 from tensegrity_bench.generator.spec import load_spec
 
-from .conftest import AVX512, morphology
+from .conftest import XEON_NUMERICS, morphology
 from .test_cli import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -162,9 +162,9 @@ def test_committed_morphologies_match_the_generator(bars: int, physics: str) -> 
     files = morphology_files(morphology(bars, physics), preview=False)
     for name, data in files.items():
         committed = folder / name
-        if AVX512 or not name.endswith(".xml"):
+        if XEON_NUMERICS or not name.endswith(".xml"):
             assert committed.read_bytes() == data, f"{committed} is stale: run `make morphologies`"
-        else:  # the other numerics class (conftest.AVX512) settles the keyframes to other last digits
+        else:  # the other numerics class (conftest.XEON_NUMERICS) settles the keyframes to other last digits
             _assert_same_but_keyframes(committed.read_text(), data.decode(), committed)
     assert (folder / f"prism{bars}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     json.loads((folder / f"prism{bars}.graph.json").read_text())
@@ -219,7 +219,7 @@ def test_a_generated_file_pair_loads_as_an_env_and_names_its_digest(tmp_path: Pa
         (tmp_path / name).write_bytes(data)
     env = gym.make("tbench/Tracking-v1", morphology=tmp_path / "prism4.xml").unwrapped
     assert env.bars == 4 and env.morphology.source == str(tmp_path / "prism4.xml")
-    if AVX512:  # elsewhere the generated keyframes differ in their last digits (conftest.AVX512)
+    if XEON_NUMERICS:  # elsewhere the generated keyframes differ in their last digits (conftest)
         assert env.morphology.digest == load_morphology(4).digest  # the same model as bars=4 loads
     assert load_morphology(4).source == "morphologies/prism4.xml"  # the committed files
     with pytest.raises(ValueError, match="bars=3 but morphology"):
