@@ -115,12 +115,13 @@ def _update_floor(steps: int) -> dict[str, float]:
         times.append(time.perf_counter() - start)
     with _RecordMatmuls() as record:
         agent.update(batches[0])
-    floor = _replay(record.calls, max(20, steps // 10))
+    samples = max(20, steps // 10)  # timed replays of each product
+    floor = _replay(record.calls, samples)
     flop = sum(_matmul_flop(func, args) for func, args, _ in record.calls)
     update = median(times)
     # what bf16 matmuls would buy (the update does not use them: they change the numerics)
     bf16 = [(func, tuple(_bf16(a) for a in args), kwargs) for func, args, kwargs in record.calls]
-    floor_bf16 = _replay(bf16, max(20, steps // 10))
+    floor_bf16 = _replay(bf16, samples)
     return {
         "gsac2_update_ms": 1e3 * update,
         "gsac2_update_matmuls": len(record.calls),
