@@ -186,9 +186,9 @@ def test_bench_prints_every_figure(monkeypatch: pytest.MonkeyPatch, capsys) -> N
     out = json.loads(capsys.readouterr().out)
     keys = ("gsac2_steps_per_s", "gsac2_unfused_steps_per_s", "gsac2_naive_steps_per_s", "msac_steps_per_s")
     keys += ("msac_hand_update_ms", "msac_autograd_update_ms", "gsac2_hand_update_ms", "gsac2_autograd_update_ms")
-    keys += ("gsac2_matmul_floor_bf16_ms",)
+    keys += ("gsac2_matmul_floor_bf16_ms", "gsac2_matmul_in_update_ms")
     ratios = ("gsac2_vs_sb3_sac", "msac_vs_sb3_sac", "gsac2_vs_unfused", "gsac2_update_vs_floor")
-    ratios += ("msac_vs_autograd", "gsac2_vs_autograd", "gsac2_floor_fp32_vs_bf16")
+    ratios += ("msac_vs_autograd", "gsac2_vs_autograd", "gsac2_floor_fp32_vs_bf16", "gsac2_matmul_in_update_vs_floor")
     assert all(out[k] > 0 for k in (*keys, *ratios, "sb3_sac_steps_per_s", "inference_p50_us", "inference_onnx_p50_us"))
     assert out["gsac2_update_matmuls"] > 0 and 0.5 < out["gsac2_update_matmul_gflop"] < 1.2  # 0.84 at paper sizes
     assert out["machine"]["cores"] >= 1 and out["machine"]["cpu"] and out["device"] == "cpu"

@@ -13,7 +13,7 @@ Evaluations of the same parameters, selected by ``fast`` and ``fused``:
   after it), so hidden activations are summed per node first and that layer runs once per node:
   sum_j (W h_ij + b) = W (sum_j h_ij) + deg_i b. Same function, about a quarter of the edge work.
 A test checks the two agree to 1e-5.
-* fused (default where numba is installed): the fast path with its per-edge gather/add/ReLU/sum and
+* fused (default where numba is installed): the fast path with its edge term, per-edge gather/add/ReLU/sum and
   that block's backward as one compiled loop each (``edge_kernel``); same operations in the same
   order, so the same numbers as the torch expression (tests check outputs, gradients and updates).
 """
@@ -69,10 +69,10 @@ class MessageLayer(nn.Module):
             recv = recv + b1
         else:
             recv, send = F.linear(v, w_r, b1), F.linear(v, w_s)
-        edge_term = F.linear(e, w_e)
-        if fused and edge_kernel.applies(recv, send, edge_term):
-            summed = edge_kernel.FusedEdgeSum.apply(recv, send, edge_term, plan.sender, plan.k)
+        if fused and edge_kernel.applies(recv, send, e, w_e):
+            summed = edge_kernel.FusedEdgeSum.apply(recv, send, e, w_e, plan.sender, plan.k)
         else:
+            edge_term = F.linear(e, w_e)
             gathered = send.index_select(1, plan.sender).view(batch, n, plan.k, h)
             hidden = F.relu(recv.unsqueeze(2) + gathered + edge_term.view(batch, n, plan.k, h))
             summed = hidden.sum(dim=2)

@@ -12,7 +12,10 @@ ratios; absolute steps/s drift with the machine's load.
 The matmul floor of a G-SAC-2 update: every matrix product one update runs (forward and backward,
 recorded at the dispatcher with their shapes, strides and dtypes) is replayed on its own, and the
 floor is the sum of their median times, so ``gsac2_update_vs_floor`` = measured update time / the
-time this machine's GEMM kernels need for the same products alone.
+time this machine's GEMM kernels need for the same products alone. The same products timed as they
+run inside updates (``gsac2_matmul_in_update_ms``) split that ratio: how much of the gap is the
+products themselves running slower amid the update's traffic, operands no longer warm in cache, and
+how much is everything else.
 """
 
 from __future__ import annotations
@@ -67,17 +70,26 @@ MATMULS = {"mm", "addmm", "bmm", "baddbmm"}  # aten ops (overload packet names) 
 
 
 class _RecordMatmuls(TorchDispatchMode):
-    """Records every matrix product dispatched while active: (op, args) with the tensors kept."""
+    """Records every matrix product dispatched while active: (op, args) with the tensors kept.
+
+    ``seconds`` sums the wall time of those products as they ran, in place, amid the update's other
+    work (the replay times each alone, its operands warm in cache).
+    """
 
     def __init__(self) -> None:
         super().__init__()
         self.calls: list[tuple[Any, tuple[Any, ...], dict[str, Any]]] = []
+        self.seconds = 0.0
 
     def __torch_dispatch__(self, func: Any, types: Any, args: tuple = (), kwargs: dict | None = None) -> Any:
         kwargs = kwargs or {}
-        if func.overloadpacket.__name__ in MATMULS:
-            self.calls.append((func, args, kwargs))
-        return func(*args, **kwargs)
+        if func.overloadpacket.__name__ not in MATMULS:
+            return func(*args, **kwargs)
+        self.calls.append((func, args, kwargs))
+        start = time.perf_counter()
+        out = func(*args, **kwargs)
+        self.seconds += time.perf_counter() - start
+        return out
 
 
 def _matmul_flop(func: Any, args: tuple[Any, ...]) -> float:
@@ -113,8 +125,11 @@ def _update_floor(steps: int) -> dict[str, float]:
         start = time.perf_counter()
         agent.update(batch)
         times.append(time.perf_counter() - start)
-    with _RecordMatmuls() as record:
-        agent.update(batches[0])
+    in_place = []  # each update's matmul seconds, timed as they ran
+    for batch in batches[: max(10, steps // 10)]:
+        with _RecordMatmuls() as record:
+            agent.update(batch)
+        in_place.append(record.seconds)
     samples = max(20, steps // 10)  # timed replays of each product
     floor = _replay(record.calls, samples)
     flop = sum(_matmul_flop(func, args) for func, args, _ in record.calls)
@@ -127,6 +142,8 @@ def _update_floor(steps: int) -> dict[str, float]:
         "gsac2_update_matmuls": len(record.calls),
         "gsac2_update_matmul_gflop": flop / 1e9,
         "gsac2_matmul_floor_ms": 1e3 * floor,
+        "gsac2_matmul_in_update_ms": 1e3 * median(in_place),
+        "gsac2_matmul_in_update_vs_floor": median(in_place) / floor,
         "gemm_gflop_per_s": flop / floor / 1e9,
         "gsac2_update_vs_floor": update / floor,
         "gsac2_matmul_floor_bf16_ms": 1e3 * floor_bf16,

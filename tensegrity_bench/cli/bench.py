@@ -135,6 +135,11 @@ def bench(
         ),
         ("  ratio update / matmul floor", f"{result['gsac2_update_vs_floor']:.2f}x", "<= 1.5x"),
         (
+            "  the same matmuls inside updates",
+            f"{result['gsac2_matmul_in_update_ms']:.2f} ms",
+            f"{result['gsac2_matmul_in_update_vs_floor']:.2f}x their time alone",
+        ),
+        (
             "  its matmuls with bf16 operands",
             f"{result['gsac2_matmul_floor_bf16_ms']:.2f} ms",
             f"{result['gsac2_floor_fp32_vs_bf16']:.2f}x faster than fp32 (not used)",
