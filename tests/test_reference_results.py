@@ -34,7 +34,7 @@ def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[st
         *[("v0", [algo, str(seed), "cross-morphology"]) for algo in ("g-sac-1", "g-sac-3") for seed in range(3)],
         # v1: the grid's landed seeds so far
         *[("v1", [algo, str(seed)]) for algo in ("m-sac", "td3", "ppo") for seed in range(3)],
-        ("v1", ["m-sac", "3"]),  # M-SAC's seeds 3-4 (the central comparison's five) as they land
+        *[("v1", ["m-sac", str(seed)]) for seed in (3, 4)],  # M-SAC's seeds 3-4: the central comparison's five
         *[("v1", ["m-sac", str(seed), "trajectory", "robustness"]) for seed in range(3)],
         *[("v1", [algo, str(seed), "trajectory"]) for algo in ("td3", "ppo") for seed in range(3)],
         *[
