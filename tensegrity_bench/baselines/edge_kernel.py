@@ -8,12 +8,13 @@ For a receiver-sorted graph of uniform in-degree k, message passing needs per re
 message MLP's first layer, s(i,k): the k-th sender). Written with torch ops that is a matmul that
 writes the edge term W_e E as a [B, V k, d_h] tensor, a gather, two broadcast adds, a ReLU and a sum
 over a [B, V, k, d_h] tensor, each a pass over memory, with as many again in the backward. Here the
-forward is one pass that forms the edge term in registers (d_e = 4 products per element) and keeps
-only the ReLU mask (one byte per element), and the backward one pass that writes the input
-gradients; W_e's gradient is the same matmul autograd runs for the torch expression. The loops add
-in the order torch's ops do (the edge term's products left to right, as the GEMM accumulates them;
-with the one-hot edge types only the distance's product is rounded), so results are bit-identical to
-the torch expression on the machines tested (the test checks them, and whole SAC updates).
+forward is one pass that forms each edge's term in a scratch row of d_h floats (d_e = 4 products per
+element) and keeps only the ReLU mask (one byte per element), and the backward one pass that writes
+the input gradients; W_e's gradient is the same matmul autograd runs for the torch expression. The
+loops add in the order torch's ops do (the edge term's products left to right, as the GEMM
+accumulates them; with the one-hot edge types only the distance's product is rounded), so results
+were bit-identical to the torch expression on the machines tested (the tests check outputs and
+gradients to float tolerance, and whole SAC updates).
 
 numba compiles the loops on first use (cached on disk, ``cache=True``); the torch expression in
 ``networks.MessageLayer.fast`` stays the reference path and is used wherever this one does not apply

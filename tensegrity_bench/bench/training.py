@@ -14,8 +14,7 @@ recorded at the dispatcher with their shapes, strides and dtypes) is replayed on
 floor is the sum of their median times, so ``gsac2_update_vs_floor`` = measured update time / the
 time this machine's GEMM kernels need for the same products alone. The same products timed as they
 run inside updates (``gsac2_matmul_in_update_ms``) split that ratio: how much of the gap is the
-products themselves running slower amid the update's traffic, operands no longer warm in cache, and
-how much is everything else.
+products themselves running slower amid the update's other work, and how much is that other work.
 """
 
 from __future__ import annotations
