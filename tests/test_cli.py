@@ -191,6 +191,7 @@ def test_bench_prints_every_figure(monkeypatch: pytest.MonkeyPatch, capsys) -> N
     ratios += ("msac_vs_autograd", "gsac2_vs_autograd", "gsac2_floor_fp32_vs_bf16", "gsac2_matmul_in_update_vs_floor")
     assert all(out[k] > 0 for k in (*keys, *ratios, "sb3_sac_steps_per_s", "inference_p50_us", "inference_onnx_p50_us"))
     assert out["gsac2_update_matmuls"] > 0 and 0.5 < out["gsac2_update_matmul_gflop"] < 1.2  # 0.84 at paper sizes
+    assert out["inference_matmuls"] == 8 and out["inference_matmul_floor_us"] > 0 and out["inference_vs_floor"] > 0
     assert out["machine"]["cores"] >= 1 and out["machine"]["cpu"] and out["device"] == "cpu"
     assert run_cli(["bench", "--steps", "0"], monkeypatch) == 2
     assert "--steps and --threads must be >= 1" in capsys.readouterr().err

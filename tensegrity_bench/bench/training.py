@@ -227,7 +227,10 @@ def _inference_p50_us() -> dict[str, float]:
     """p50 of one G-SAC-2 policy-file call on a single observation (what a robot runs per step).
 
     Both formats of the same policy, through ``Policy.act`` as ``tbench eval`` calls it: the
-    TorchScript file and its ONNX file (ONNX Runtime, one thread).
+    TorchScript file and its ONNX file (ONNX Runtime, one thread). Beside them the file's floor: its
+    own matrix products (the edge-MLP on every edge, as the file computes it) replayed alone, each
+    at its median; the dispatch mode cannot see inside TorchScript, so they are recorded from the
+    same forward in eager PyTorch.
     """
     import tempfile
     from pathlib import Path
@@ -255,7 +258,18 @@ def _inference_p50_us() -> dict[str, float]:
                 if k >= 50:
                     times.append(time.perf_counter() - start)
             out[kind] = float(np.median(times) * 1e6)
-    return {"inference_p50_us": out["pt"], "inference_onnx_p50_us": out["onnx"]}
+    graph = (torch.as_tensor(env.unwrapped.edge_index), torch.as_tensor(env.unwrapped.active_edges))
+    with torch.no_grad(), _RecordMatmuls() as record:  # under inference_mode the mode sees no products
+        agent.policy_nn()(torch.from_numpy(batch["nodes"]), torch.from_numpy(batch["edges"]), *graph)
+    with torch.inference_mode():  # as Policy.act runs them
+        floor = 1e6 * _replay(record.calls, INFERENCE_SAMPLES)
+    return {
+        "inference_p50_us": out["pt"],
+        "inference_onnx_p50_us": out["onnx"],
+        "inference_matmuls": len(record.calls),
+        "inference_matmul_floor_us": floor,
+        "inference_vs_floor": out["pt"] / floor,
+    }
 
 
 def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str, Any]:

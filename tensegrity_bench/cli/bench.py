@@ -95,7 +95,8 @@ def bench(
     """Training steps/s of G-SAC-2 (fast vs naive actor) and M-SAC vs SB3 SAC, side by side in this run.
 
     Also one G-SAC-2 update against its matmul floor (the update's own matrix products replayed
-    alone at their shapes) and the policy file's single-observation inference p50, both on the CPU,
+    alone at their shapes) and the policy file's single-observation inference p50 against its own
+    matmul floor, both on the CPU,
     and the G-SAC-2 and M-SAC updates against their autograd reference (the same bits).
     """
     from tensegrity_bench.baselines.device import check_device
@@ -152,6 +153,11 @@ def bench(
         ("  ratio autograd / hand-written", f"{result['msac_vs_autograd']:.2f}x", ""),
         ("G-SAC-2 inference p50 (1 obs)", f"{result['inference_p50_us']:.0f} us", "<= 100 us"),
         ("  the same policy as ONNX", f"{result['inference_onnx_p50_us']:.0f} us", "ONNX Runtime, 1 thread"),
+        (
+            f"  its {result['inference_matmuls']} matmuls alone",
+            f"{result['inference_matmul_floor_us']:.0f} us",
+            f"p50 {result['inference_vs_floor']:.2f}x this floor",
+        ),
     ]
     for row in rows:
         table.add_row(*row)
