@@ -106,11 +106,19 @@ def _v1_script(name: str) -> Any:
     return module
 
 
-def test_the_results_page_holds_the_grid_table_of_the_committed_results() -> None:
-    """results/README.md's grid table is baselines/v1/grid_table.py's output, so no row is typed by hand."""
+@pytest.mark.parametrize("budget", [300, 1500])
+def test_the_results_page_holds_the_grid_tables_of_the_committed_results(budget: int) -> None:
+    """results/README.md's grid tables (300k runs, 1.5M runs) are baselines/v1/grid_table.py's output,
+    so no row is typed by hand."""
     grid = _v1_script("grid_table")
-    held = grid.held_table((ROOT / "results" / "README.md").read_text())
-    assert held == grid.grid_table(), "results/README.md: run .venv/bin/python baselines/v1/grid_table.py --write"
+    held = grid.held_table((ROOT / "results" / "README.md").read_text(), budget=budget)
+    want = grid.grid_table(budget=budget)
+    assert held == want, "results/README.md: run .venv/bin/python baselines/v1/grid_table.py --write"
+
+
+def test_the_grid_table_names_a_budget_it_has_no_table_for() -> None:
+    with pytest.raises(SystemExit, match="budget 600k: expected one of 300k, 1500k"):
+        _v1_script("grid_table").grid_table(budget=600)
 
 
 @pytest.mark.parametrize(

@@ -31,6 +31,17 @@ plot grid_nominal_s0.png nominal results/v1/nominal-{g-sac-2,m-sac,td3,ppo}-3bar
 # a primitive scored on its own cells; seeds as mean and min-max band, a single seed as its interval).
 # shellcheck disable=SC2046  # word-split on purpose: one results file per landed run
 plot grid_nominal_seeds.png nominal $(landed results/nominal-{tracking,turn-ccw,turn-cw}-only-{g-sac-2,m-sac,td3,ppo}-*-3bar-s[0-9]-300k-at-300k.json)
+# Five times the budget (1.5M steps, seed 0): each landed 1.5M run's curve beside every landed 300k
+# seed of G-SAC-2 and M-SAC on its primitive.
+for task in tracking turn-ccw turn-cw; do
+  long=$(landed $runs/{g-sac-2,m-sac}-$task-3bar-s0-1500k)
+  if [ -n "$long" ]; then
+    # shellcheck disable=SC2046,SC2086  # word-split on purpose: one run directory per landed run
+    plot "grid_budget_${task//-/_}.png" curves $long $(landed $runs/{g-sac-2,m-sac}-$task-3bar-s[0-9]-300k)
+  else
+    echo "not yet:   $FIGURES/grid_budget_${task//-/_}.png (no 1.5M run of $task has landed)"
+  fi
+done
 # Zero-shot transfer of the 3-bar G-SAC-2 tracking policy to 4 and 5 bars (Fig. 7), and the
 # composed trajectories of the seed-0 primitives (Fig. 6).
 plot grid_cross_morphology_g_sac_2_s0.png cross-morphology results/v1/cross-morphology-g-sac-2-3bar-s0-300k.json

@@ -1,11 +1,12 @@
-"""The table of the v1 reference grid's finished runs in results/README.md, made from its results files.
+"""The tables of the v1 reference grid's finished runs in results/README.md, made from its results files.
 
-Reads every `results/nominal-TASK-only-ALGO-TASK-3bar-sSEED-300k-at-STEPk.json` (written by
-`bash baselines/v1/snapshot_results.sh RUN`) and prints one markdown table: a row group per run, a
+Reads every `results/nominal-TASK-only-ALGO-TASK-3bar-sSEED-BUDGETk-at-STEPk.json` (written by
+`bash baselines/v1/snapshot_results.sh RUN`) and prints one markdown table per budget: the grid's
+300k runs (snapshots 100k, 200k, 300k) and the 1.5M runs (every 300k). A row group per run, a
 column per snapshot. Tracking runs show the approach, success and final distance over the 5 offsets'
 100 episodes; turning runs the yaw rate with its 95 % interval, the episodes that turn the asked way
-and the CoM drift. The page holds this output between its `grid-table` markers (`--write` puts it
-there), and a test checks that the two agree.
+and the CoM drift. The page holds each table between its markers (`grid-table`, `budget-table`;
+`--write` puts them there), and a test checks that they agree.
 
 Usage: .venv/bin/python baselines/v1/grid_table.py [--results DIR] [--write]
 """
@@ -23,12 +24,12 @@ from tensegrity_bench.atomic import atomic_path
 
 ROOT = Path(__file__).resolve().parents[2]
 PAGE = ROOT / "results" / "README.md"
-START, END = "<!-- grid-table:", "<!-- /grid-table -->"
+# budget (thousands of steps) -> the page's marker name and the snapshots a table shows
+TABLES = {300: ("grid-table", (100, 200, 300)), 1500: ("budget-table", (300, 600, 900, 1200, 1500))}
 ALGOS = {"g-sac-2": "G-SAC-2", "m-sac": "M-SAC", "td3": "TD3", "ppo": "PPO", "g-sac-1": "G-SAC-1", "g-sac-3": "G-SAC-3"}
 TASKS = ("tracking", "turn-ccw", "turn-cw")
-SNAPSHOTS = (100, 200, 300)
 NAME = re.compile(
-    r"nominal-(?P<task>[a-z-]+)-only-(?P<algo>[a-z0-9-]+?)-(?P=task)-3bar-s(?P<seed>\d+)-300k-at-(?P<at>\d+)k\.json"
+    r"nominal-(?P<task>[a-z-]+)-only-(?P<algo>[a-z0-9-]+?)-(?P=task)-3bar-s(?P<seed>\d+)-(?P<budget>\d+)k-at-(?P<at>\d+)k\.json"
 )
 
 
@@ -82,19 +83,23 @@ def _turning_rows(task: str, files: dict[int, dict[str, Any]]) -> Rows:
     ]
 
 
-def grid_table(results: Path = ROOT / "results") -> str:
-    """The markdown table of every grid run with snapshot results in ``results``."""
+def grid_table(results: Path = ROOT / "results", budget: int = 300) -> str:
+    """The markdown table of every grid run of ``budget`` (thousands of steps) with snapshot results in ``results``."""
     if not results.is_dir():
         raise SystemExit(f"{results}: expected a folder of results files")
+    if budget not in TABLES:
+        raise SystemExit(f"budget {budget}k: expected one of {', '.join(f'{b}k' for b in TABLES)}")
+    snapshots = TABLES[budget][1]
     runs: dict[tuple[str, str, int], dict[int, dict[str, Any]]] = {}
-    for path in results.glob("nominal-*-only-*-300k-at-*k.json"):
+    for path in results.glob(f"nominal-*-only-*-{budget}k-at-*k.json"):
         m = NAME.fullmatch(path.name)
-        if m is None or m["algo"] not in ALGOS or m["task"] not in TASKS:
-            raise SystemExit(f"{path}: expected nominal-TASK-only-ALGO-TASK-3bar-sSEED-300k-at-STEPk.json")
+        if m is None or m["algo"] not in ALGOS or m["task"] not in TASKS or int(m["budget"]) != budget:
+            raise SystemExit(f"{path}: expected nominal-TASK-only-ALGO-TASK-3bar-sSEED-{budget}k-at-STEPk.json")
         runs.setdefault((m["task"], m["algo"], int(m["seed"])), {})[int(m["at"])] = json.loads(path.read_text())
     if not runs:
-        raise SystemExit(f"{results}: expected nominal-TASK-only-...-300k-at-STEPk.json files in it, found none")
-    lines = ["| run | scored on | " + " | ".join(f"{at}k" for at in SNAPSHOTS) + " |", "|---|---|---|---|---|"]
+        raise SystemExit(f"{results}: expected nominal-TASK-only-...-{budget}k-at-STEPk.json files in it, found none")
+    lines = ["| run | scored on | " + " | ".join(f"{at}k" for at in snapshots) + " |"]
+    lines.append("|---|---|" + "---|" * len(snapshots))
     spelled: set[str] = set()
     for task, algo, seed in sorted(runs, key=lambda k: (TASKS.index(k[0]), list(ALGOS).index(k[1]), k[2])):
         files = runs[(task, algo, seed)]
@@ -106,45 +111,50 @@ def grid_table(results: Path = ROOT / "results") -> str:
                 label = LONG.get(label, label)
             first = [f"{ALGOS[algo]} {task}, seed {seed}", f"{(LONG if long else SHORT)[task]}: {label}"]
             cells = first if i == 0 else ["", label]
-            cells += [values.get(at, "") for at in SNAPSHOTS]
+            cells += [values.get(at, "") for at in snapshots]
             lines.append(("| " + " | ".join(cells) + " |").replace("|  |", "| |"))
     return "\n".join(lines) + "\n"
 
 
-def _span(page: str, where: Path) -> tuple[int, int]:
-    """Where the table lies in the page: from the end of the opening marker to the closing one."""
-    opening = page.find(START)
-    closing = page.find(END, opening) if opening >= 0 else -1
+def _span(page: str, where: Path, budget: int) -> tuple[int, int]:
+    """Where a budget's table lies in the page: from the end of its opening marker to the closing one."""
+    name = TABLES[budget][0]
+    start, end = f"<!-- {name}:", f"<!-- /{name} -->"
+    opening = page.find(start)
+    closing = page.find(end, opening) if opening >= 0 else -1
     if closing < 0:
-        raise SystemExit(f"{where}: expected the markers {START} ... --> and {END}")
+        raise SystemExit(f"{where}: expected the markers {start} ... --> and {end}")
     return page.index("-->", opening) + len("-->"), closing
 
 
-def held_table(page: str, where: Path = PAGE) -> str:
-    """The table the page (the text of ``where``) holds between its markers."""
-    start, end = _span(page, where)
+def held_table(page: str, where: Path = PAGE, budget: int = 300) -> str:
+    """The table of ``budget`` the page (the text of ``where``) holds between its markers."""
+    start, end = _span(page, where, budget)
     return page[start:end].strip() + "\n"
 
 
-def write_table(table: str, page_path: Path = PAGE) -> None:
-    """Put ``table`` between the page's markers, a blank line either side (an atomic write)."""
+def write_tables(tables: dict[int, str], page_path: Path = PAGE) -> None:
+    """Put each budget's table between its markers, a blank line either side (one atomic write)."""
     page = page_path.read_text()
-    start, end = _span(page, page_path)
+    for budget, table in tables.items():
+        start, end = _span(page, page_path, budget)
+        page = page[:start] + "\n\n" + table + "\n" + page[end:]
     with atomic_path(page_path) as tmp:
-        tmp.write_text(page[:start] + "\n\n" + table + "\n" + page[end:])
+        tmp.write_text(page)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--results", type=Path, default=ROOT / "results", help="folder of the results files")
-    parser.add_argument("--write", action="store_true", help=f"put the table into {PAGE.relative_to(ROOT)}")
+    parser.add_argument("--write", action="store_true", help=f"put the tables into {PAGE.relative_to(ROOT)}")
     args = parser.parse_args()
-    table = grid_table(args.results)
+    budgets = [b for b in TABLES if any(args.results.glob(f"nominal-*-only-*-{b}k-at-*k.json"))]
+    tables = {b: grid_table(args.results, b) for b in budgets or [300]}  # none: grid_table says what is missing
     if args.write:
-        write_table(table)
-        print(f"wrote the grid table into {PAGE.relative_to(ROOT)}")
+        write_tables(tables)
+        print(f"wrote the {' and '.join(TABLES[b][0] for b in tables)} into {PAGE.relative_to(ROOT)}")
     else:
-        print(table, end="")
+        print("\n".join(tables.values()), end="")
 
 
 if __name__ == "__main__":
