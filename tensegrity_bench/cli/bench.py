@@ -95,9 +95,9 @@ def bench(
     """Training steps/s of G-SAC-2 (fast vs naive actor) and M-SAC vs SB3 SAC, side by side in this run.
 
     Also one G-SAC-2 update against its matmul floor (the update's own matrix products replayed
-    alone at their shapes) and the policy file's single-observation inference p50 against its own
-    matmul floor, both on the CPU,
-    and the G-SAC-2 and M-SAC updates against their autograd reference (the same bits).
+    alone at their shapes), the policy file's single-observation inference p50 against its own
+    products alone, both on the CPU, and the G-SAC-2 and M-SAC updates against their autograd
+    reference (the same bits).
     """
     from tensegrity_bench.baselines.device import check_device
     from tensegrity_bench.bench.training import measure
