@@ -258,7 +258,8 @@ def _inference_p50_us() -> dict[str, float]:
                 if k >= 50:
                     times.append(time.perf_counter() - start)
             out[kind] = float(np.median(times) * 1e6)
-    graph = (torch.as_tensor(env.unwrapped.edge_index), torch.as_tensor(env.unwrapped.active_edges))
+    base: Any = env.unwrapped
+    graph = (torch.as_tensor(base.edge_index), torch.as_tensor(base.active_edges))
     with torch.no_grad(), _RecordMatmuls() as record:  # under inference_mode the mode sees no products
         agent.policy_nn()(torch.from_numpy(batch["nodes"]), torch.from_numpy(batch["edges"]), *graph)
     with torch.inference_mode():  # as Policy.act runs them
