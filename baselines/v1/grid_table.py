@@ -83,6 +83,11 @@ def _turning_rows(task: str, files: dict[int, dict[str, Any]]) -> Rows:
     ]
 
 
+def _files(results: Path, budget: int) -> list[Path]:
+    """The snapshot results files of ``budget``'s runs in ``results`` (their names checked by grid_table)."""
+    return sorted(results.glob(f"nominal-*-only-*-{budget}k-at-*k.json"))
+
+
 def grid_table(results: Path = ROOT / "results", budget: int = 300) -> str:
     """The markdown table of every grid run of ``budget`` (thousands of steps) with snapshot results in ``results``."""
     if not results.is_dir():
@@ -91,7 +96,7 @@ def grid_table(results: Path = ROOT / "results", budget: int = 300) -> str:
         raise SystemExit(f"budget {budget}k: expected one of {', '.join(f'{b}k' for b in TABLES)}")
     snapshots = TABLES[budget][1]
     runs: dict[tuple[str, str, int], dict[int, dict[str, Any]]] = {}
-    for path in results.glob(f"nominal-*-only-*-{budget}k-at-*k.json"):
+    for path in _files(results, budget):
         m = NAME.fullmatch(path.name)
         if m is None or m["algo"] not in ALGOS or m["task"] not in TASKS or int(m["budget"]) != budget:
             raise SystemExit(f"{path}: expected nominal-TASK-only-ALGO-TASK-3bar-sSEED-{budget}k-at-STEPk.json")
@@ -148,7 +153,7 @@ def main() -> None:
     parser.add_argument("--results", type=Path, default=ROOT / "results", help="folder of the results files")
     parser.add_argument("--write", action="store_true", help=f"put the tables into {PAGE.relative_to(ROOT)}")
     args = parser.parse_args()
-    budgets = [b for b in TABLES if any(args.results.glob(f"nominal-*-only-*-{b}k-at-*k.json"))]
+    budgets = [b for b in TABLES if _files(args.results, b)]
     tables = {b: grid_table(args.results, b) for b in budgets or [300]}  # none: grid_table says what is missing
     if args.write:
         write_tables(tables)
