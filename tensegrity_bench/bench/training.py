@@ -5,9 +5,10 @@ The hand-written gradients of the SAC update against its autograd reference
 updates interleaved on the same batches.
 
 Every side runs the same env (3-bar Tracking-v1, flat observations) with the same settings (batch 128,
-one update per env step, 2 x 128 networks) in this one process, one after the other, after an
-untimed warm-up that fills the replay buffer and warms the caches. The figures that matter are the
-ratios; absolute steps/s drift with the machine's load.
+one update per env step, 2 x 128 networks) in this one process, after an untimed warm-up that
+fills its replay buffer past the first updates. The sides run interleaved, in blocks taken in turn
+(``_interleaved``), so that the machine's drift falls on all of them alike: the figures that matter
+are the ratios; absolute steps/s drift with the machine's load.
 
 The matmul floor of a G-SAC-2 update: every matrix product one update runs (forward and backward,
 recorded at the dispatcher with their shapes, strides and dtypes) is replayed on its own, and the
@@ -15,6 +16,13 @@ floor is the sum of their median times, so ``gsac2_update_vs_floor`` = measured 
 time this machine's GEMM kernels need for the same products alone. The same products timed as they
 run inside updates (``gsac2_matmul_in_update_ms``) split that ratio: how much of the gap is the
 products themselves running slower amid the update's other work, and how much is that other work.
+
+The same floor bounds the SB3 goal: a G-SAC-2 step costs at least its env step (``env_step_ms``,
+timed inside the G-SAC-2 loop: ``step`` and any ``reset``) plus its update's products, so
+``gsac2_vs_sb3_sac_at_floor`` (and ``_bf16``, with bf16 operands) is the most ``gsac2_vs_sb3_sac``
+can be on this machine with everything else (inference, replay, the rest of the update) free. It
+takes SB3's rate from the interleaved loops and the floor from the replay after them, so drift
+between those two phases of the run moves it.
 """
 
 from __future__ import annotations
@@ -34,35 +42,89 @@ from tensegrity_bench.bench import machine
 
 ENV_ID = "tbench/Tracking-v1"  # the default task; every side steps it
 WARMUP_STEPS = 300
+ROUNDS = 10  # blocks per training side, interleaved (see _interleaved)
 INFERENCE_SAMPLES = 1000
 
 
-def _sac_steps_per_s(
-    algo: str, steps: int, naive: bool = False, layers: int = 2, fused: bool = True, device: str = "cpu"
-) -> float:
-    env = gym.make(ENV_ID, bars=3)
-    agent = SACAgent(SACConfig(algo=algo, layers=layers, device=device), env, naive=naive)
-    if algo == "g-sac":
-        actor: Any = agent.actor
-        actor.actor.fused &= fused
-    buffer = ReplayBuffer.for_env(WARMUP_STEPS + steps + 1, env)
-    rng = np.random.default_rng(0)
-    obs, _ = env.reset(seed=0)
+class _SACLoop:
+    """One side's training loop (act, env step, store, one update), run in blocks of steps.
 
-    def run(n: int) -> None:
-        nonlocal obs
+    ``seconds`` is the loop's wall time so far, ``env_seconds`` its env's part (``step`` and any
+    ``reset``); the warm-up (filling the buffer past the first updates) is not counted.
+    """
+
+    def __init__(self, algo: str, steps: int, naive: bool = False, fused: bool = True, device: str = "cpu") -> None:
+        self.env = gym.make(ENV_ID, bars=3)
+        self.agent = SACAgent(SACConfig(algo=algo, device=device), self.env, naive=naive)
+        if algo == "g-sac":
+            actor: Any = self.agent.actor
+            actor.actor.fused &= fused
+        self.buffer = ReplayBuffer.for_env(WARMUP_STEPS + steps + 1, self.env)
+        self.rng = np.random.default_rng(0)
+        self.obs = self.env.reset(seed=0)[0]
+        self.env_seconds = 0.0
+        self._steps(WARMUP_STEPS)
+        self.env_seconds = self.seconds = 0.0
+
+    def run(self, n: int) -> None:
+        start = time.perf_counter()
+        self._steps(n)
+        self.seconds += time.perf_counter() - start
+
+    def _steps(self, n: int) -> None:
+        env, buffer = self.env, self.buffer
         for _ in range(n):
-            action = agent.act(obs, deterministic=False)
+            action = self.agent.act(self.obs, deterministic=False)
+            start = time.perf_counter()
             next_obs, reward, terminated, truncated, _ = env.step(action)
-            buffer.add(obs, action, float(reward), next_obs, terminated)
-            obs = env.reset()[0] if terminated or truncated else next_obs
+            obs_after = env.reset()[0] if terminated or truncated else next_obs
+            self.env_seconds += time.perf_counter() - start
+            buffer.add(self.obs, action, float(reward), next_obs, terminated)
+            self.obs = obs_after
             if buffer.size >= 256:
-                agent.update(buffer.sample(128, rng))
+                self.agent.update(buffer.sample(128, self.rng))
 
-    run(WARMUP_STEPS)
-    start = time.perf_counter()
-    run(steps)
-    return steps / (time.perf_counter() - start)
+
+class _SB3Loop:
+    """Stable-Baselines3 SAC with the same settings, its ``learn`` continued in blocks of steps."""
+
+    def __init__(self, device: str = "cpu") -> None:
+        from stable_baselines3 import SAC
+
+        self.model = SAC(
+            "MlpPolicy",
+            gym.make(ENV_ID, bars=3),
+            learning_rate=3e-4,
+            batch_size=128,
+            learning_starts=256,
+            train_freq=1,
+            gradient_steps=1,
+            policy_kwargs={"net_arch": [128, 128]},
+            seed=0,
+            verbose=0,
+            device=device,
+        )
+        self.model.learn(WARMUP_STEPS)
+        self.seconds = 0.0
+
+    def run(self, n: int) -> None:
+        start = time.perf_counter()
+        self.model.learn(n, reset_num_timesteps=False)
+        self.seconds += time.perf_counter() - start
+
+
+def _interleaved(sides: dict[str, Any], steps: int) -> dict[str, float]:
+    """Steps/s of each side, ``steps`` each, run in ROUNDS blocks taken in turn.
+
+    Each round runs one block of every side, the order rotated by one each round, so drift in the
+    machine's speed (these VMs' swing by 2x within minutes) falls on every side alike.
+    """
+    blocks = [steps // ROUNDS + (k < steps % ROUNDS) for k in range(ROUNDS)]
+    names = list(sides)
+    for k, n in enumerate(b for b in blocks if b):
+        for name in names[k % len(names) :] + names[: k % len(names)]:
+            sides[name].run(n)
+    return {name: steps / side.seconds for name, side in sides.items()}
 
 
 MATMULS = {"mm", "addmm", "bmm", "baddbmm"}  # aten ops (overload packet names) counted as matrix products
@@ -200,29 +262,6 @@ def _vs_autograd(algo: str, key: str, updates: int, device: str) -> dict[str, fl
     }
 
 
-def _sb3_sac_steps_per_s(steps: int, device: str = "cpu") -> float:
-    from stable_baselines3 import SAC
-
-    env = gym.make(ENV_ID, bars=3)
-    model = SAC(
-        "MlpPolicy",
-        env,
-        learning_rate=3e-4,
-        batch_size=128,
-        learning_starts=256,
-        train_freq=1,
-        gradient_steps=1,
-        policy_kwargs={"net_arch": [128, 128]},
-        seed=0,
-        verbose=0,
-        device=device,
-    )
-    model.learn(WARMUP_STEPS)
-    start = time.perf_counter()
-    model.learn(steps, reset_num_timesteps=False)
-    return steps / (time.perf_counter() - start)
-
-
 def _inference_p50_us() -> dict[str, float]:
     """p50 of one G-SAC-2 policy-file call on a single observation (what a robot runs per step).
 
@@ -280,13 +319,16 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
     and the policy-file inference are CPU figures whatever it is.
     """
     torch.set_num_threads(threads)
-    out: dict[str, Any] = {
-        "gsac2_steps_per_s": _sac_steps_per_s("g-sac", steps, device=device),
-        "gsac2_unfused_steps_per_s": _sac_steps_per_s("g-sac", steps, fused=False, device=device),
-        "gsac2_naive_steps_per_s": _sac_steps_per_s("g-sac", steps, naive=True, device=device),
-        "msac_steps_per_s": _sac_steps_per_s("m-sac", steps, device=device),
-        "sb3_sac_steps_per_s": _sb3_sac_steps_per_s(steps, device),
+    sides: dict[str, Any] = {
+        "gsac2": _SACLoop("g-sac", steps, device=device),
+        "gsac2_unfused": _SACLoop("g-sac", steps, fused=False, device=device),
+        "gsac2_naive": _SACLoop("g-sac", steps, naive=True, device=device),
+        "msac": _SACLoop("m-sac", steps, device=device),
+        "sb3_sac": _SB3Loop(device),
     }
+    out: dict[str, Any] = {f"{name}_steps_per_s": rate for name, rate in _interleaved(sides, steps).items()}
+    out["env_step_ms"] = 1e3 * sides["gsac2"].env_seconds / steps
+    del sides
     out.update(_update_floor(steps))
     out.update(_vs_autograd("g-sac", "gsac2", max(20, steps // 5), device))
     out.update(_vs_autograd("m-sac", "msac", steps, device))
@@ -297,6 +339,10 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
     out["gsac2_vs_unfused"] = out["gsac2_steps_per_s"] / out["gsac2_unfused_steps_per_s"]
     out["gsac2_vs_sb3_sac"] = out["gsac2_steps_per_s"] / out["sb3_sac_steps_per_s"]
     out["msac_vs_sb3_sac"] = out["msac_steps_per_s"] / out["sb3_sac_steps_per_s"]
+    # the most gsac2_vs_sb3_sac can be here with the update's matmuls at their floor and all else free
+    for key, floor in (("", "gsac2_matmul_floor_ms"), ("_bf16", "gsac2_matmul_floor_bf16_ms")):
+        at_floor = 1e3 / (out["env_step_ms"] + out[floor])
+        out[f"gsac2_vs_sb3_sac_at_floor{key}"] = at_floor / out["sb3_sac_steps_per_s"]
     out["steps"], out["threads"], out["device"] = steps, threads, device
     out["machine"] = machine()
     return out

@@ -127,6 +127,11 @@ def bench(
         ("M-SAC steps/s", f"{result['msac_steps_per_s']:.1f}", ""),
         ("SB3 SAC steps/s", f"{result['sb3_sac_steps_per_s']:.1f}", ""),
         ("  ratio G-SAC-2 / SB3 SAC", f"{result['gsac2_vs_sb3_sac']:.2f}x", ">= 1x"),
+        (
+            "  at most, the update at its floor",
+            f"{result['gsac2_vs_sb3_sac_at_floor']:.2f}x",
+            f"{result['gsac2_vs_sb3_sac_at_floor_bf16']:.2f}x with bf16; env step {result['env_step_ms']:.2f} ms",
+        ),
         ("  ratio M-SAC / SB3 SAC", f"{result['msac_vs_sb3_sac']:.2f}x", ">= 3x"),
         ("G-SAC-2 update (median)", f"{result['gsac2_update_ms']:.2f} ms", ""),
         (
