@@ -117,7 +117,7 @@ def _interleaved(sides: dict[str, Any], steps: int) -> dict[str, float]:
     """Steps/s of each side, ``steps`` each, run in ROUNDS blocks taken in turn.
 
     Each round runs one block of every side, the order rotated by one each round, so drift in the
-    machine's speed (these VMs' swing by 2x within minutes) falls on every side alike.
+    machine's speed (these VMs swing by 2x within minutes) falls on every side alike.
     """
     blocks = [steps // ROUNDS + (k < steps % ROUNDS) for k in range(ROUNDS)]
     names = list(sides)
