@@ -61,6 +61,39 @@ def test_fused_edge_block_equals_the_torch_fast_path_and_the_naive_one(bars: int
     assert all(torch.allclose(a, b, rtol=1e-4, atol=1e-5) for a, b in zip(g_fused, g_naive, strict=True))
 
 
+@pytest.mark.parametrize("one_projection", [True, False])
+def test_edge_sum_equals_its_torch_expression_in_both_layouts(one_projection: bool) -> None:
+    """The kernel on one [B, V, 2 d_h] projection with the bias (batch >= FOLD_MIN_BATCH) and on separate
+    halves (below it): output and gradients of the projections, bias and W_e against the torch expression;
+    without a gradient (no ReLU mask kept) the same output bits."""
+    from tensegrity_bench.baselines.networks import _edge_sum
+
+    _, index, types, active = _graph(4)
+    plan = GraphPlan(index, active)
+    gen = torch.Generator().manual_seed(3)
+    batch, nodes, h = 9, 8, 16
+    edges = GraphFeaturizer(index, types)(torch.randn(batch, 6 * nodes + 2, generator=gen))[1]
+    edges = edges.index_select(1, plan.order)
+    both = torch.randn(batch, nodes, 2 * h, generator=gen, requires_grad=True)
+    bias = torch.randn(h, generator=gen, requires_grad=True)
+    w_e = torch.randn(h, 4, generator=gen, requires_grad=True)
+    weight = torch.randn(batch, nodes, h, generator=gen)
+    recv, send = both.split(h, dim=-1)
+    reference = _edge_sum(recv + bias, send, edges, w_e, plan)
+    wrt = (both, bias, w_e)
+    expected = torch.autograd.grad((reference * weight).sum(), wrt)
+    if one_projection:
+        fused = edge_kernel.edge_sum(both, None, bias, edges, w_e, plan.sender, plan.k)
+    else:
+        fused = edge_kernel.edge_sum(recv + bias, send, None, edges, w_e, plan.sender, plan.k)
+    grads = torch.autograd.grad((fused * weight).sum(), wrt)
+    assert torch.allclose(fused, reference, atol=1e-6)
+    assert all(torch.allclose(a, b, rtol=1e-5, atol=1e-6) for a, b in zip(grads, expected, strict=True))
+    with torch.no_grad():
+        inputs = (both, None, bias) if one_projection else (recv + bias, send, None)
+        assert torch.equal(edge_kernel.edge_sum(*inputs, edges, w_e, plan.sender, plan.k), fused)
+
+
 def _random_buffer(terminal_share: float = 0.0) -> ReplayBuffer:
     """300 random 3-bar transitions (obs 38, action 6), a ``terminal_share`` of them terminal."""
     buffer = ReplayBuffer(300, 38, 6)

@@ -5,20 +5,22 @@ For a receiver-sorted graph of uniform in-degree k, message passing needs per re
     S_i = sum_k ReLU(R_i + P_{s(i,k)} + W_e E_ik)
 
 (R: receiver projection with bias, P: sender projections, E: edge features, W_e: their block of the
-message MLP's first layer, s(i,k): the k-th sender). Written with torch ops that is a matmul that
-writes the edge term W_e E as a [B, V k, d_h] tensor, a gather, two broadcast adds, a ReLU and a sum
-over a [B, V, k, d_h] tensor, each a pass over memory, with as many again in the backward. Here the
-forward is one pass that forms each edge's term in a scratch row of d_h floats (d_e = 4 products per
-element) and keeps only the ReLU mask (one byte per element), and the backward one pass that writes
-the input gradients; W_e's gradient is the same matmul autograd runs for the torch expression. The
-loops add in the order torch's ops do (the edge term's products left to right, as the GEMM
-accumulates them; with the one-hot edge types only the distance's product is rounded), so results
-were bit-identical to the torch expression on the machines tested (the tests check outputs and
-gradients to float tolerance, and whole SAC updates).
+message MLP's first layer, s(i,k): the k-th sender). Written with torch ops that is a split of the
+[W_r; W_s] projection, a bias add, a matmul that writes the edge term W_e E as a [B, V k, d_h]
+tensor, a gather, two broadcast adds, a ReLU and a sum over a [B, V, k, d_h] tensor, each a pass over
+memory, with as many again in the backward. Here the forward is one pass that reads R and P in place
+from the projection, adds the bias, forms each edge's term in a scratch row of d_h floats (d_e = 4
+products per element) and keeps only the ReLU mask (one byte per element; not even that where no
+gradient is wanted), and the backward one pass that writes the projection's gradient in the same
+layout; W_e's gradient and the bias's are the same matmul and sum autograd runs for the torch
+expression. The loops add in the order torch's ops do (the bias first, then the sender, then the edge
+term's products left to right, as the GEMM accumulates them; with the one-hot edge types only the
+distance's product is rounded), so results were bit-identical to the torch expression on the machines
+tested (the tests check outputs and gradients to float tolerance, and whole SAC updates).
 
-numba compiles the loops on first use (cached on disk, ``cache=True``); the torch expression in
-``networks.MessageLayer.fast`` stays the reference path and is used wherever this one does not apply
-(no numba, not float32 on the CPU).
+numba compiles the loops on first use (cached on disk, ``cache=True``); the torch expression
+(``networks._edge_sum``) stays the reference path and is used wherever this one does not apply (no
+numba, not float32 on the CPU).
 """
 
 from __future__ import annotations
@@ -41,44 +43,101 @@ def available() -> bool:
 
 
 def _forward(
-    recv: np.ndarray, send: np.ndarray, e: np.ndarray, w_t: np.ndarray, sender: np.ndarray, k: int, out, mask
+    rp: np.ndarray,
+    r0: int,
+    sp: np.ndarray,
+    s0: int,
+    bias: np.ndarray,
+    e: np.ndarray,
+    w_t: np.ndarray,
+    sender: np.ndarray,
+    k: int,
+    out: np.ndarray,
+    mask: np.ndarray,
 ) -> None:
-    batch, nodes, hidden = recv.shape
+    # R_i is rp[b, i, r0] (+ bias where it has d_h entries), P_j is sp[b, j, s0]: rp and sp are
+    # [B, V, parts, d_h], so the two halves of one projection are read in place, each row a contiguous
+    # array (a column offset inside a row would defeat vectorization). Each inner loop runs over one row and
+    # touches few arrays, so LLVM vectorizes it (its runtime alias checks stay within bounds); the
+    # ReLU's zero is a float32, so no lane widens to float64. An empty ``mask`` is not written
+    # (inference, no backward).
+    batch, nodes, hidden = out.shape
     d_e = e.shape[2]
-    t = np.empty(hidden, dtype=recv.dtype)  # one edge's term, in cache
+    zero = np.float32(0.0)
+    has_bias, has_mask = bias.shape[0] == hidden, mask.shape[0] == batch
+    t = np.empty(hidden, dtype=out.dtype)  # one edge's pre-activation
+    r = np.empty(hidden, dtype=out.dtype)  # the receiver's term
+    acc = np.empty(hidden, dtype=out.dtype)  # the receiver's sum
     for b in range(batch):
         for i in range(nodes):
+            row = rp[b, i, r0]
+            if has_bias:
+                for c in range(hidden):
+                    r[c] = row[c] + bias[c]
+            else:
+                for c in range(hidden):
+                    r[c] = row[c]
             for c in range(hidden):
-                out[b, i, c] = 0.0
+                acc[c] = 0.0
             for kk in range(k):
                 edge = i * k + kk
-                s = sender[edge]
+                p = sp[b, sender[edge], s0]
+                w = w_t[0]
+                x = e[b, edge, 0]
                 for c in range(hidden):
-                    t[c] = e[b, edge, 0] * w_t[0, c]
+                    t[c] = x * w[c]
                 for q in range(1, d_e):
+                    w = w_t[q]
+                    x = e[b, edge, q]
                     for c in range(hidden):
-                        t[c] += e[b, edge, q] * w_t[q, c]
+                        t[c] += x * w[c]
                 for c in range(hidden):
-                    x = recv[b, i, c] + send[b, s, c] + t[c]
-                    mask[b, edge, c] = x > 0.0
-                    out[b, i, c] += max(x, 0.0)
+                    t[c] = r[c] + p[c] + t[c]
+                if has_mask:
+                    m = mask[b, edge]
+                    for c in range(hidden):
+                        m[c] = t[c] > zero
+                for c in range(hidden):
+                    acc[c] += max(t[c], zero)
+            o = out[b, i]
+            for c in range(hidden):
+                o[c] = acc[c]
 
 
-def _backward(grad: np.ndarray, mask: np.ndarray, sender: np.ndarray, k: int, g_recv, g_send, g_et) -> None:
+def _backward(
+    grad: np.ndarray,
+    mask: np.ndarray,
+    sender: np.ndarray,
+    k: int,
+    gr: np.ndarray,
+    r0: int,
+    gs: np.ndarray,
+    s0: int,
+    g_et,
+) -> None:
+    # g_recv into gr[b, i, r0], g_send summed into gs[b, j, s0]; layouts as in _forward
     batch, nodes, hidden = grad.shape
-    g_send[:] = 0.0
+    for b in range(batch):
+        for j in range(gs.shape[1]):
+            p = gs[b, j, s0]
+            for c in range(hidden):
+                p[c] = 0.0
     for b in range(batch):
         for i in range(nodes):
+            g = grad[b, i]
+            row = gr[b, i, r0]
             for c in range(hidden):
-                g_recv[b, i, c] = 0.0
+                row[c] = 0.0
             for kk in range(k):
                 edge = i * k + kk
-                s = sender[edge]
-                for c in range(hidden):
-                    g = grad[b, i, c] * mask[b, edge, c]
-                    g_et[b, edge, c] = g
-                    g_recv[b, i, c] += g
-                    g_send[b, s, c] += g
+                p = gs[b, sender[edge], s0]
+                m = mask[b, edge]
+                ge = g_et[b, edge]
+                for c in range(hidden):  # one loop: three split ones, vectorized, measured slower
+                    x = g[c] * np.float32(m[c])
+                    ge[c] = x
+                    row[c] += x
+                    p[c] += x
 
 
 if njit is not None:
@@ -86,43 +145,94 @@ if njit is not None:
     _backward = njit(cache=True, boundscheck=False)(_backward)
 
 
-class FusedEdgeSum(torch.autograd.Function):
-    """S [B, V, d_h] = sum_k ReLU(recv_i + send_{sender(i,k)} + (edges W_e^T)_ik), differentiable in recv, send, W_e.
+def edge_sum(
+    recv: torch.Tensor,
+    send: torch.Tensor | None,
+    bias: torch.Tensor | None,
+    edges: torch.Tensor,
+    w_e: torch.Tensor,
+    sender: torch.Tensor,
+    k: int,
+) -> torch.Tensor:
+    """S [B, V, d_h] = sum_k ReLU(R_i + P_{sender(i,k)} + (edges W_e^T)_ik), differentiable in its tensors.
 
-    ``edges`` [B, V k, d_e] (receiver-sorted, no gradient), ``w_e`` [d_h, d_e].
+    ``recv`` [B, V, d_h] and ``send`` [B, V, d_h]; or ``send`` None and ``recv`` [B, V, 2 d_h], one
+    projection whose halves are R and P, read in place (the fast path's [W_r; W_s] product), its
+    gradient written the same way (no split, no concatenation). ``bias`` [d_h] or None is added to R
+    first, as ``R + bias`` would be. ``edges`` [B, V k, d_e] (receiver-sorted, no gradient), ``w_e``
+    [d_h, d_e]. Where no gradient is wanted (no_grad, inference) the ReLU mask is not written.
     """
+    wanted = (t for t in (recv, send, bias, w_e) if t is not None)
+    if torch.is_grad_enabled() and any(t.requires_grad for t in wanted):
+        return FusedEdgeSum.apply(recv, send, bias, edges, w_e, sender, k)
+    return _run_forward(recv, send, bias, edges, w_e, sender, k, keep_mask=False)[0]
+
+
+def _run_forward(
+    recv: torch.Tensor,
+    send: torch.Tensor | None,
+    bias: torch.Tensor | None,
+    edges: torch.Tensor,
+    w_e: torch.Tensor,
+    sender: torch.Tensor,
+    k: int,
+    keep_mask: bool,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The compiled forward on detached inputs: (S, the ReLU mask or an empty one, the edges it read)."""
+    hidden = w_e.shape[0]
+    recv, edges = recv.detach().contiguous(), edges.detach().contiguous()
+    rp = _parts(recv, hidden)
+    sp, s0 = (rp, 1) if send is None else (_parts(send.detach().contiguous(), hidden), 0)
+    bias_np = np.empty(0, np.float32) if bias is None else bias.detach().contiguous().numpy()
+    out = torch.empty((*recv.shape[:2], hidden), dtype=recv.dtype)
+    mask = torch.empty((*edges.shape[:2], hidden) if keep_mask else (0, 0, 0), dtype=torch.bool)
+    w_t = w_e.detach().t().contiguous()
+    _forward(rp, 0, sp, s0, bias_np, edges.numpy(), w_t.numpy(), sender.numpy(), k, out.numpy(), mask.numpy())
+    return out, mask, edges
+
+
+def _parts(x: torch.Tensor, hidden: int) -> np.ndarray:
+    """A contiguous [B, V, P d_h] tensor as the kernels' [B, V, P, d_h] array (the same memory)."""
+    return x.numpy().reshape(*x.shape[:2], -1, hidden)
+
+
+class FusedEdgeSum(torch.autograd.Function):
+    """:func:`edge_sum` with its backward (the ReLU mask kept)."""
 
     @staticmethod
     def forward(
         ctx: Any,
         recv: torch.Tensor,
-        send: torch.Tensor,
+        send: torch.Tensor | None,
+        bias: torch.Tensor | None,
         edges: torch.Tensor,
         w_e: torch.Tensor,
         sender: torch.Tensor,
         k: int,
     ) -> torch.Tensor:
-        recv, send, edges = (t.detach().contiguous() for t in (recv, send, edges))
-        out = torch.empty_like(recv)
-        mask = torch.empty((*edges.shape[:2], recv.shape[2]), dtype=torch.bool)
-        sender_np = sender.numpy()
-        w_t = w_e.detach().t().contiguous()
-        _forward(recv.numpy(), send.numpy(), edges.numpy(), w_t.numpy(), sender_np, k, out.numpy(), mask.numpy())
+        out, mask, edges = _run_forward(recv, send, bias, edges, w_e, sender, k, keep_mask=True)
         ctx.save_for_backward(mask, edges)
-        ctx.sender, ctx.k, ctx.send_shape = sender_np, k, send.shape
+        ctx.sender, ctx.k = sender.numpy(), k
+        ctx.shapes, ctx.has_bias = (recv.shape, None if send is None else send.shape), bias is not None
         return out
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
         mask, edges = ctx.saved_tensors
         grad = grad.contiguous()
-        g_recv = torch.empty_like(grad)
-        g_send = torch.empty(ctx.send_shape, dtype=grad.dtype)
+        hidden = grad.shape[2]
+        recv_shape, send_shape = ctx.shapes
+        g_recv = torch.empty(recv_shape, dtype=grad.dtype)  # every element written by the kernel
+        g_send = None if send_shape is None else torch.empty(send_shape, dtype=grad.dtype)
+        gr = _parts(g_recv, hidden)
+        gs, s0 = (gr, 1) if g_send is None else (_parts(g_send, hidden), 0)
         g_et = torch.empty(mask.shape, dtype=grad.dtype)
-        _backward(grad.numpy(), mask.numpy(), ctx.sender, ctx.k, g_recv.numpy(), g_send.numpy(), g_et.numpy())
+        _backward(grad.numpy(), mask.numpy(), ctx.sender, ctx.k, gr, 0, gs, s0, g_et.numpy())
+        # the sum autograd forms for the broadcast R + bias (sum_to: over the leading dims, kept, then viewed)
+        g_bias = g_recv[..., :hidden].sum((0, 1), keepdim=True).view(hidden) if ctx.has_bias else None
         # the product autograd forms for F.linear(edges, w_e): (edges^T g) transposed, the same kernel and layouts
         g_w = edges.reshape(-1, edges.shape[2]).t().mm(g_et.view(-1, g_et.shape[2])).t()
-        return g_recv, g_send, None, g_w, None, None
+        return g_recv, g_send, g_bias, None, g_w, None, None
 
 
 def applies(*tensors: torch.Tensor) -> bool:

@@ -59,23 +59,24 @@ class MessageLayer(nn.Module):
         layer W4 and MLP_f's message block U_m fold into one matrix U_m W4, since no activation
         separates them: U_m (W4 S_i + k b4) = (U_m W4) S_i + k U_m b4.
         """
-        batch, n, d = v.shape[0], v.shape[1], self.d_v
+        batch, d = v.shape[0], self.d_v
         b1 = self.msg1.bias
         h = b1.shape[0]
         # split, not slices: the backward of a split is one concatenation, that of each slice a zero-filled copy
         w_r, w_s, w_e = self.msg1.weight.split([d, d, e.shape[-1]], dim=1)
         if batch >= FOLD_MIN_BATCH:  # one matmul for both roles: [W_r; W_s]
-            recv, send = F.linear(v, torch.cat([w_r, w_s], dim=0)).split(h, dim=-1)
-            recv = recv + b1
+            both = F.linear(v, torch.cat([w_r, w_s], dim=0))
+            if fused and edge_kernel.applies(both, e, w_e):  # its halves and the bias read in place
+                summed = edge_kernel.edge_sum(both, None, b1, e, w_e, plan.sender, plan.k)
+            else:
+                recv, send = both.split(h, dim=-1)
+                summed = _edge_sum(recv + b1, send, e, w_e, plan)
         else:
             recv, send = F.linear(v, w_r, b1), F.linear(v, w_s)
-        if fused and edge_kernel.applies(recv, send, e, w_e):
-            summed = edge_kernel.FusedEdgeSum.apply(recv, send, e, w_e, plan.sender, plan.k)
-        else:
-            edge_term = F.linear(e, w_e)
-            gathered = send.index_select(1, plan.sender).view(batch, n, plan.k, h)
-            hidden = F.relu(recv.unsqueeze(2) + gathered + edge_term.view(batch, n, plan.k, h))
-            summed = hidden.sum(dim=2)
+            if fused and edge_kernel.applies(recv, send, e, w_e):
+                summed = edge_kernel.edge_sum(recv, send, None, e, w_e, plan.sender, plan.k)
+            else:
+                summed = _edge_sum(recv, send, e, w_e, plan)
         u_v, u_m = self.update.weight.split([d, h], dim=1)
         if batch >= FOLD_MIN_BATCH:  # folding costs d_h^3 once and saves V d_h^2 per sample
             messages = F.linear(summed, u_m @ self.msg2.weight)
@@ -84,6 +85,16 @@ class MessageLayer(nn.Module):
             messages = F.linear(F.linear(summed, self.msg2.weight, plan.k * self.msg2.bias), u_m)
             bias = self.update.bias
         return F.relu(F.linear(v, u_v, bias) + messages)
+
+
+def _edge_sum(
+    recv: torch.Tensor, send: torch.Tensor, e: torch.Tensor, w_e: torch.Tensor, plan: GraphPlan
+) -> torch.Tensor:
+    """sum_k ReLU(recv_i + send_{sender(i,k)} + W_e E_ik) as torch ops: the reference of ``edge_kernel``."""
+    batch, n, h = recv.shape
+    edge_term = F.linear(e, w_e)
+    gathered = send.index_select(1, plan.sender).view(batch, n, plan.k, h)
+    return F.relu(recv.unsqueeze(2) + gathered + edge_term.view(batch, n, plan.k, h)).sum(dim=2)
 
 
 class GraphPlan(nn.Module):
