@@ -11,12 +11,13 @@ tensor, a gather, two broadcast adds, a ReLU and a sum over a [B, V, k, d_h] ten
 memory, with as many again in the backward. Here the forward is one pass that reads R and P in place
 from the projection, adds the bias, forms each edge's term in a scratch row of d_h floats (d_e = 4
 products per element) and keeps only the ReLU mask (one byte per element; not even that where no
-gradient is wanted), and the backward one pass that writes the projection's gradient in the same
-layout; W_e's gradient and the bias's are the same matmul and sum autograd runs for the torch
-expression. The loops add in the order torch's ops do (the bias first, then the sender, then the edge
-term's products left to right, as the GEMM accumulates them; with the one-hot edge types only the
-distance's product is rounded), so results were bit-identical to the torch expression on the machines
-tested (the tests check outputs and gradients to float tolerance, and whole SAC updates).
+gradient is wanted), and the backward one pass (after zeroing the senders' rows) that writes the
+projection's gradient in the same layout; W_e's gradient and the bias's are the same matmul and sum
+autograd runs for the torch expression. The loops add in the order torch's ops do (the bias first,
+then the sender, then the edge term's products left to right, as the GEMM accumulates them; with the
+one-hot edge types only the distance's product is rounded), so results were bit-identical to the
+torch expression on the machines tested (the tests check outputs and gradients to float tolerance,
+and whole SAC updates).
 
 numba compiles the loops on first use (cached on disk, ``cache=True``); the torch expression
 (``networks._edge_sum``) stays the reference path and is used wherever this one does not apply (no
@@ -44,7 +45,6 @@ def available() -> bool:
 
 def _forward(
     rp: np.ndarray,
-    r0: int,
     sp: np.ndarray,
     s0: int,
     bias: np.ndarray,
@@ -55,7 +55,7 @@ def _forward(
     out: np.ndarray,
     mask: np.ndarray,
 ) -> None:
-    # R_i is rp[b, i, r0] (+ bias where it has d_h entries), P_j is sp[b, j, s0]: rp and sp are
+    # R_i is rp[b, i, 0] (+ bias where it has d_h entries), P_j is sp[b, j, s0]: rp and sp are
     # [B, V, parts, d_h], so the two halves of one projection are read in place, each row a contiguous
     # array (a column offset inside a row would defeat vectorization). Each inner loop runs over one row and
     # touches few arrays, so LLVM vectorizes it (its runtime alias checks stay within bounds); the
@@ -70,7 +70,7 @@ def _forward(
     acc = np.empty(hidden, dtype=out.dtype)  # the receiver's sum
     for b in range(batch):
         for i in range(nodes):
-            row = rp[b, i, r0]
+            row = rp[b, i, 0]
             if has_bias:
                 for c in range(hidden):
                     r[c] = row[c] + bias[c]
@@ -110,12 +110,11 @@ def _backward(
     sender: np.ndarray,
     k: int,
     gr: np.ndarray,
-    r0: int,
     gs: np.ndarray,
     s0: int,
     g_et,
 ) -> None:
-    # g_recv into gr[b, i, r0], g_send summed into gs[b, j, s0]; layouts as in _forward
+    # g_recv into gr[b, i, 0], g_send summed into gs[b, j, s0]; layouts as in _forward
     batch, nodes, hidden = grad.shape
     for b in range(batch):
         for j in range(gs.shape[1]):
@@ -125,7 +124,7 @@ def _backward(
     for b in range(batch):
         for i in range(nodes):
             g = grad[b, i]
-            row = gr[b, i, r0]
+            row = gr[b, i, 0]
             for c in range(hidden):
                 row[c] = 0.0
             for kk in range(k):
@@ -187,7 +186,7 @@ def _run_forward(
     out = torch.empty((*recv.shape[:2], hidden), dtype=recv.dtype)
     mask = torch.empty((*edges.shape[:2], hidden) if keep_mask else (0, 0, 0), dtype=torch.bool)
     w_t = w_e.detach().t().contiguous()
-    _forward(rp, 0, sp, s0, bias_np, edges.numpy(), w_t.numpy(), sender.numpy(), k, out.numpy(), mask.numpy())
+    _forward(rp, sp, s0, bias_np, edges.numpy(), w_t.numpy(), sender.numpy(), k, out.numpy(), mask.numpy())
     return out, mask, edges
 
 
@@ -227,7 +226,7 @@ class FusedEdgeSum(torch.autograd.Function):
         gr = _parts(g_recv, hidden)
         gs, s0 = (gr, 1) if g_send is None else (_parts(g_send, hidden), 0)
         g_et = torch.empty(mask.shape, dtype=grad.dtype)
-        _backward(grad.numpy(), mask.numpy(), ctx.sender, ctx.k, gr, 0, gs, s0, g_et.numpy())
+        _backward(grad.numpy(), mask.numpy(), ctx.sender, ctx.k, gr, gs, s0, g_et.numpy())
         # the sum autograd forms for the broadcast R + bias (sum_to: over the leading dims, kept, then viewed)
         g_bias = g_recv[..., :hidden].sum((0, 1), keepdim=True).view(hidden) if ctx.has_bias else None
         # the product autograd forms for F.linear(edges, w_e): (edges^T g) transposed, the same kernel and layouts
