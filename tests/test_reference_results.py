@@ -35,6 +35,7 @@ def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[st
         # v1: the grid's landed seeds so far
         *[("v1", [algo, str(seed)]) for algo in ("m-sac", "td3", "ppo") for seed in range(3)],
         *[("v1", ["m-sac", str(seed)]) for seed in (3, 4)],  # M-SAC's seeds 3-4: the central comparison's five
+        ("v1", ["g-sac-2", "3"]),  # G-SAC-2's seed 3
         *[("v1", ["m-sac", str(seed), "trajectory", "robustness"]) for seed in range(3)],
         *[("v1", [algo, str(seed), "trajectory"]) for algo in ("td3", "ppo") for seed in range(3)],
         *[
