@@ -212,7 +212,7 @@ class FusedEdgeSum(torch.autograd.Function):
         out, mask, edges = _run_forward(recv, send, bias, edges, w_e, sender, k, keep_mask=True)
         ctx.save_for_backward(mask, edges)
         ctx.sender, ctx.k = sender.numpy(), k
-        ctx.shapes, ctx.has_bias = (recv.shape, None if send is None else send.shape), bias is not None
+        ctx.shapes = recv.shape, None if send is None else send.shape
         return out
 
     @staticmethod
@@ -228,7 +228,8 @@ class FusedEdgeSum(torch.autograd.Function):
         g_et = torch.empty(mask.shape, dtype=grad.dtype)
         _backward(grad.numpy(), mask.numpy(), ctx.sender, ctx.k, gr, gs, s0, g_et.numpy())
         # the sum autograd forms for the broadcast R + bias (sum_to: over the leading dims, kept, then viewed)
-        g_bias = g_recv[..., :hidden].sum((0, 1), keepdim=True).view(hidden) if ctx.has_bias else None
+        wants_bias = ctx.needs_input_grad[2]  # False where bias is None
+        g_bias = g_recv[..., :hidden].sum((0, 1), keepdim=True).view(hidden) if wants_bias else None
         # the product autograd forms for F.linear(edges, w_e): (edges^T g) transposed, the same kernel and layouts
         g_w = edges.reshape(-1, edges.shape[2]).t().mm(g_et.view(-1, g_et.shape[2])).t()
         return g_recv, g_send, g_bias, None, g_w, None, None
