@@ -4,11 +4,17 @@
 # with --resume), then copies config.json, curve.csv, policy.pt and any
 # snapshots to baselines/v1/runs/NAME/ (the committed copy). Runs whose NAME does not match the
 # shell pattern $ONLY are skipped, not deleted. $RESUME_ARGS go to every --resume (a new --steps).
+# A run with no local checkpoint but a committed pack (baselines/v1/packed/NAME, written by
+# baselines/v1/pack.sh on an earlier machine) is unpacked first and resumed; once it finishes, its
+# pack is removed and its carry history (carried.json) is kept with the committed copy.
 train_run() {
   local name=$1; shift
-  local dir=runs/v1/$name keep=baselines/v1/runs/$name
+  local dir=runs/v1/$name keep=baselines/v1/runs/$name pack=baselines/v1/packed/$name
   # shellcheck disable=SC2053  # $ONLY is a pattern on purpose
   [[ $name == $ONLY ]] || return 0
+  if [ ! -f "$dir/policy.pt" ] && [ ! -f "$dir/checkpoint/state.pt" ] && [ -f "$pack/packed.json" ]; then
+    rm -rf "$dir"; echo "unpack:    $name"; "$TBENCH" checkpoint unpack "$pack" "$dir"
+  fi
   if [ -f "$dir/policy.pt" ]; then
     echo "done:      $name"
   elif [ -f "$keep/policy.pt" ]; then
@@ -23,5 +29,7 @@ train_run() {
   mkdir -p "$keep"
   cp "$dir/config.json" "$dir/curve.csv" "$dir/policy.pt" "$keep/"
   if [ -f "$dir/policy.onnx" ]; then cp "$dir/policy.onnx" "$keep/"; fi
+  if [ -f "$dir/carried.json" ]; then cp "$dir/carried.json" "$keep/"; fi
+  rm -rf "$pack"
   if [ -d "$dir/snapshots" ]; then mkdir -p "$keep/snapshots"; cp "$dir"/snapshots/*.pt "$keep/snapshots/"; fi
 }

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from tensegrity_bench.baselines import edge_kernel, rundir
+from tensegrity_bench.baselines import edge_kernel, packed, rundir
 from tensegrity_bench.baselines.graph_batch import GraphFeaturizer
 from tensegrity_bench.baselines.networks import GraphActor, GraphPlan, TwinCritic
 from tensegrity_bench.baselines.replay import ReplayBuffer
@@ -296,6 +296,100 @@ def test_resume_with_a_larger_budget_continues_as_if_it_had_had_it(monkeypatch, 
     assert json.loads((extended / "config.json").read_text())["steps"] == 1000
     a, b = np.load(straight / "checkpoint" / "replay.npz"), np.load(extended / "checkpoint" / "replay.npz")
     assert all(np.array_equal(a[k], b[k]) for k in a.files)
+
+
+def test_a_packed_checkpoint_unpacks_and_resumes_as_if_never_moved(monkeypatch, capsys, tmp_path: Path) -> None:
+    """pack (actions, not observations) -> unpack -> --resume equals the run trained straight through."""
+    cfg = SACConfig(algo="m-sac", version=0, steps=1500, eval_every=10**6, checkpoint_minutes=0.0, threads=1)
+    straight, killed = _straight_and_killed(train, cfg, tmp_path, 1000)  # its checkpoint: step 500
+    pack, moved = tmp_path / "pack", tmp_path / "moved"
+    assert run_cli(["checkpoint", "pack", str(killed), str(pack)], monkeypatch) == 0
+    assert "at step 500" in capsys.readouterr().out
+    assert not (pack / "checkpoint").exists() and (pack / "actions.npz").is_file()
+    assert packed.pack(killed, pack)["step"] == 500  # an older pack of the same run is replaced
+    assert run_cli(["checkpoint", "unpack", str(pack), str(moved)], monkeypatch) == 0
+    assert "bit-identical to the packed one" in capsys.readouterr().out
+    (record,) = json.loads((moved / "carried.json").read_text())
+    assert record["bit_identical"] and record["episodes"] == record["packed_episodes"] == 1
+    a, b = np.load(killed / "checkpoint" / "replay.npz"), np.load(moved / "checkpoint" / "replay.npz")
+    assert all(np.array_equal(a[k], b[k]) for k in a.files)
+    train(cfg, moved, resume=True)
+    a, b = np.load(straight / "checkpoint" / "replay.npz"), np.load(moved / "checkpoint" / "replay.npz")
+    assert all(np.array_equal(a[k], b[k]) for k in a.files)
+    assert _learning_curve(straight) == _learning_curve(moved)
+    # The carry history travels on: a second pack of the resumed run keeps the first carry's record.
+    packed.pack(moved, tmp_path / "again")
+    assert len(json.loads((tmp_path / "again" / "carried.json").read_text())) == 1
+
+    # Actions that do not give the packed buffer back are reported, not hidden.
+    with np.load(pack / "actions.npz") as data:
+        actions = data["actions"].copy()
+    actions[17] = -actions[17]
+    np.savez_compressed(pack / "actions.npz", actions=actions)
+    assert packed.unpack(pack, tmp_path / "tampered")["bit_identical"] is False
+
+
+def test_the_grid_script_continues_a_committed_pack_and_drops_it_once_the_run_lands(tmp_path: Path) -> None:
+    """baselines/train.sh on a machine without the run's checkpoint: unpack, --resume, commit the copy."""
+    import subprocess
+    import sys
+
+    cfg = SACConfig(algo="m-sac", version=0, steps=1000, eval_every=10**6, checkpoint_minutes=0.0, threads=1)
+    _, killed = _straight_and_killed(train, cfg, tmp_path, 1000)  # its checkpoint: step 500
+    name = "m-sac-tracking-s0"
+    packed.pack(killed, tmp_path / "baselines" / "v1" / "packed" / name)
+    tbench = tmp_path / "tbench"
+    tbench.write_text(f'#!/bin/sh\nexec {sys.executable} -c "from tensegrity_bench.cli import main; main()" "$@"\n')
+    tbench.chmod(0o755)
+    script = Path(__file__).parents[1] / "baselines" / "train.sh"
+    done = subprocess.run(
+        ["bash", "-c", f"set -euo pipefail; source {script}; ONLY='*' STEPS=1000 train_run {name} --never-used"],
+        cwd=tmp_path,
+        env={"PATH": "/usr/bin:/bin", "TBENCH": str(tbench), "THREADS": "1", "HOME": str(tmp_path)},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "unpack:" in done.stdout and "resume:" in done.stdout and "start:" not in done.stdout
+    keep = tmp_path / "baselines" / "v1" / "runs" / name
+    assert (keep / "policy.pt").is_file() and len(json.loads((keep / "carried.json").read_text())) == 1
+    assert not (tmp_path / "baselines" / "v1" / "packed" / name).exists()
+    assert torch.load(tmp_path / "runs" / "v1" / name / "checkpoint" / "state.pt", weights_only=False)["step"] == 1000
+
+
+def test_packing_refuses_what_it_cannot_carry(monkeypatch, capsys, tmp_path: Path) -> None:
+    """Every refusal is one line naming what was expected, and writes nothing."""
+    from tensegrity_bench.baselines.sb3_algos import SB3Config
+
+    sac = tmp_path / "sac"
+    rundir.write_config(sac, SACConfig(algo="m-sac", version=0, steps=500, checkpoint_minutes=0.0, threads=1))
+    ppo = tmp_path / "ppo"
+    rundir.write_config(ppo, SB3Config(algo="ppo", version=0, steps=500))
+    (tmp_path / "foreign").mkdir()
+    (tmp_path / "foreign" / "notes.txt").write_text("mine")
+    cases = [
+        (["pack", str(ppo), str(tmp_path / "p1")], "only SAC runs"),
+        (["pack", str(sac), str(tmp_path / "p2")], "has no checkpoint to pack"),
+        (["unpack", str(tmp_path / "foreign"), str(tmp_path / "r1")], "is not a packed checkpoint"),
+    ]
+    for args, message in cases:
+        assert run_cli(["checkpoint", *args], monkeypatch) == 2
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1
+    assert not any((tmp_path / name).exists() for name in ("p1", "p2", "r1"))
+    train(SACConfig(algo="m-sac", version=0, steps=500, eval_every=10**6, checkpoint_minutes=0.0, threads=1), sac)
+    assert run_cli(["checkpoint", "pack", str(sac), str(tmp_path / "foreign")], monkeypatch) == 2
+    assert "is not a pack of sac" in capsys.readouterr().err
+    assert (tmp_path / "foreign" / "notes.txt").read_text() == "mine"
+    packed.pack(sac, tmp_path / "pack")
+    assert run_cli(["checkpoint", "unpack", str(tmp_path / "pack"), str(sac)], monkeypatch) == 2
+    assert "exists and is not empty" in capsys.readouterr().err
+    (tmp_path / "pack" / "actions.npz").write_bytes(b"not a zip")
+    assert run_cli(["checkpoint", "unpack", str(tmp_path / "pack"), str(tmp_path / "r2")], monkeypatch) == 2
+    err = capsys.readouterr().err
+    assert "cannot read the pack" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "r2").exists()
 
 
 def _learning_curve(run: Path) -> list[tuple[str, ...]]:

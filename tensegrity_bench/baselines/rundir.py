@@ -171,12 +171,16 @@ def new_staging(run: Path) -> Path:
 
 def commit_checkpoint(run: Path, staging: Path) -> None:
     """Replace ``run/checkpoint`` by the fully written ``staging`` folder (the old one stays until then)."""
-    final = run / "checkpoint"
-    old = run / "checkpoint.old"
+    replace_dir(staging, run / "checkpoint")
+
+
+def replace_dir(staging: Path, dest: Path) -> None:
+    """Move the complete folder ``staging`` to ``dest``; an old ``dest`` (kept as ``DEST.old``) goes only after."""
+    old = dest.with_name(f"{dest.name}.old")
     if old.exists():
         shutil.rmtree(old)
-    if final.exists():
-        final.rename(old)
-    staging.rename(final)
+    if dest.exists():
+        dest.rename(old)
+    staging.rename(dest)
     if old.exists():
         shutil.rmtree(old)

@@ -307,7 +307,8 @@ def export_onnx(agent: SACAgent, path: Path, name: str, morphology: str = "") ->
     return write_onnx(agent.policy_nn(), path, _meta(agent, name, morphology))
 
 
-def _episode_seed(seed: int, episode: int, stream: int = 0) -> int:
+def episode_seed(seed: int, episode: int, stream: int = 0) -> int:
+    """The reset seed of a run's training ``episode`` (stream 0), or of its evaluation at step ``episode`` (1)."""
     return int(np.random.SeedSequence([seed, stream, episode]).generate_state(1)[0])
 
 
@@ -348,7 +349,7 @@ def train(
 
     start = time.perf_counter()
     last_checkpoint = start
-    obs, _ = env.reset(seed=_episode_seed(config.seed, episode))
+    obs, _ = env.reset(seed=episode_seed(config.seed, episode))
     ep_return, ep_len, recent = 0.0, 0, list[float]()
     losses: dict[str, torch.Tensor] = {}
     sps_mark, sps_step = start, step
@@ -384,12 +385,12 @@ def train(
             board.episode(step, ep_return, ep_len, sps, scalars)
             if on_progress is not None:
                 on_progress(step, sps, float(np.mean(recent)))
-            obs, _ = env.reset(seed=_episode_seed(config.seed, episode))
+            obs, _ = env.reset(seed=episode_seed(config.seed, episode))
             ep_return, ep_len = 0.0, 0
         if rundir.snapshot_due(config, step):
             export(agent, rundir.snapshot_path(run, step), f"{run.name}@{step}", digest)
         if step % config.eval_every == 0 or step == config.steps:
-            eval_return = evaluate_return(agent, eval_env, _episode_seed(config.seed, step, 1))
+            eval_return = evaluate_return(agent, eval_env, episode_seed(config.seed, step, 1))
             curve.append(
                 step=step,
                 wall_time_s=round(wall_offset + time.perf_counter() - start, 3),

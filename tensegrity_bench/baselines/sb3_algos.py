@@ -30,7 +30,7 @@ from tensegrity_bench import __version__
 from tensegrity_bench.baselines import device as devices
 from tensegrity_bench.baselines import rundir
 from tensegrity_bench.baselines.rundir import Bars, Fraction
-from tensegrity_bench.baselines.sac import _episode_seed
+from tensegrity_bench.baselines.sac import episode_seed
 from tensegrity_bench.envs import make
 from tensegrity_bench.policy import Policy, export_sb3
 
@@ -166,7 +166,7 @@ def train_sb3(
                 curve.append(
                     step=step,
                     wall_time_s=round(wall_offset + time.perf_counter() - start, 3),
-                    eval_return=round(_eval(self.model, eval_env, _episode_seed(config.seed, step, 1)), 4),
+                    eval_return=round(_eval(self.model, eval_env, episode_seed(config.seed, step, 1)), 4),
                 )
             return True
 

@@ -11,6 +11,7 @@ from rich.markup import escape
 from tensegrity_bench import __version__
 from tensegrity_bench.cli.bench import bench, bench_env, bench_eval
 from tensegrity_bench.cli.board import leaderboard_cmd, submit_cmd
+from tensegrity_bench.cli.checkpoint import app as checkpoint_app
 from tensegrity_bench.cli.errors import UserError
 from tensegrity_bench.cli.evaluate import eval_cmd, info
 from tensegrity_bench.cli.export import export_cmd
@@ -43,6 +44,7 @@ app.command(name="train")(train)
 app.command(name="sweep")(sweep_cmd)
 app.command(name="submit")(submit_cmd)
 app.command(name="leaderboard")(leaderboard_cmd)
+app.add_typer(checkpoint_app, name="checkpoint")
 app.add_typer(hw_app, name="hw")
 app.add_typer(plot_app, name="plot")
 
