@@ -7,6 +7,7 @@ import importlib.util
 import json
 import os
 import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +104,7 @@ def _v1_script(name: str) -> Any:
     spec = importlib.util.spec_from_file_location(name, ROOT / "baselines" / "v1" / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # a dataclass looks its module up there
     spec.loader.exec_module(module)
     return module
 
@@ -120,6 +122,24 @@ def test_the_results_page_holds_the_grid_tables_of_the_committed_results(budget:
 def test_the_grid_table_names_a_budget_it_has_no_table_for() -> None:
     with pytest.raises(SystemExit, match="budget 600k: expected one of 300k, 1500k"):
         _v1_script("grid_table").grid_table(budget=600)
+
+
+def test_seed_stats_counts_pairs_and_gives_the_exact_one_sided_p() -> None:
+    """Four seeds all above five: 20 of 20 pairs, p = 1/126 (the 126 orderings of 4 among 9); reversed, p = 1."""
+    stats = _v1_script("seed_stats")
+    apart = stats.Comparison("turn-cw", 300, {s: 1.0 + s for s in range(4)}, {s: -1.0 - s for s in range(5)})
+    assert apart.pairs_favouring_a == 20
+    assert apart.p_one_sided == pytest.approx(1 / 126)
+    assert stats.Comparison("turn-cw", 300, apart.b, apart.a).p_one_sided == pytest.approx(1.0)
+
+
+def test_seed_stats_compares_g_sac_2_and_m_sac_on_every_primitive_of_the_committed_grid() -> None:
+    stats = _v1_script("seed_stats")
+    found = stats.comparisons(ROOT / "results", "g-sac-2", "m-sac", 300)
+    assert {(c.task, c.at) for c in found} == {
+        (t, at) for t in ("tracking", "turn-ccw", "turn-cw") for at in (100, 200, 300)
+    }
+    assert all(len(c.a) >= 4 and len(c.b) == 5 for c in found)
 
 
 @pytest.mark.parametrize(
