@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shutil
 from pathlib import Path
 
 import gymnasium as gym
@@ -305,7 +306,7 @@ def test_a_packed_checkpoint_unpacks_and_resumes_as_if_never_moved(monkeypatch, 
     pack, moved = tmp_path / "pack", tmp_path / "moved"
     assert run_cli(["checkpoint", "pack", str(killed), str(pack)], monkeypatch) == 0
     assert "at step 500" in capsys.readouterr().out
-    assert not (pack / "checkpoint").exists() and (pack / "actions.npz").is_file()
+    assert not (pack / "checkpoint").exists() and (pack / "actions" / "00000000-00000500.npz").is_file()
     assert packed.pack(killed, pack)["step"] == 500  # an older pack of the same run is replaced
     assert run_cli(["checkpoint", "unpack", str(pack), str(moved)], monkeypatch) == 0
     assert "bit-identical to the packed one" in capsys.readouterr().out
@@ -322,11 +323,60 @@ def test_a_packed_checkpoint_unpacks_and_resumes_as_if_never_moved(monkeypatch, 
     assert len(json.loads((tmp_path / "again" / "carried.json").read_text())) == 1
 
     # Actions that do not give the packed buffer back are reported, not hidden.
-    with np.load(pack / "actions.npz") as data:
+    with np.load(pack / "actions" / "00000000-00000500.npz") as data:
         actions = data["actions"].copy()
     actions[17] = -actions[17]
-    np.savez_compressed(pack / "actions.npz", actions=actions)
+    np.savez_compressed(pack / "actions" / "00000000-00000500.npz", actions=actions)
     assert packed.unpack(pack, tmp_path / "tampered")["bit_identical"] is False
+
+
+def test_a_run_longer_than_its_buffer_packs_in_chunks_that_never_change(tmp_path: Path) -> None:
+    """A 600-step buffer, 1500 steps: packed at 500, carried, trained to 1000 (the ring has dropped steps
+    0-399), packed again over the first pack (its chunk kept byte for byte, one added), carried again
+    and finished: the same run as one trained straight through."""
+    cfg = SACConfig(
+        algo="m-sac", version=0, steps=1500, buffer_size=600, eval_every=10**6, checkpoint_minutes=0.0, threads=1
+    )
+    straight, killed = _straight_and_killed(train, cfg, tmp_path, 1000)  # its checkpoint: step 500
+    pack, moved, again = tmp_path / "pack", tmp_path / "m1" / "b", tmp_path / "m2" / "b"
+    packed.pack(killed, pack)
+    first = (pack / "actions" / "00000000-00000500.npz").read_bytes()
+    packed.unpack(pack, moved)
+
+    class Kill(Exception):
+        pass
+
+    def die(step: int, sps: float, ret: float | None) -> None:
+        if step >= 1500:
+            raise Kill
+
+    with pytest.raises(Kill):
+        train(cfg, moved, resume=True, on_progress=die)  # its checkpoint: step 1000, ring row 400
+    shutil.copytree(pack, tmp_path / "altered")
+    meta = packed.pack(moved, pack)
+    assert meta["chunks"] == [[0, 500], [500, 1000]] and meta["pos"] == 400
+    assert (pack / "actions" / "00000000-00000500.npz").read_bytes() == first
+    record = packed.unpack(pack, again)
+    assert record["bit_identical"] and len(json.loads((again / "carried.json").read_text())) == 2
+    train(cfg, again, resume=True)
+    a, b = np.load(straight / "checkpoint" / "replay.npz"), np.load(again / "checkpoint" / "replay.npz")
+    assert all(np.array_equal(a[k], b[k]) for k in a.files)
+    assert _learning_curve(straight) == _learning_curve(again)
+
+    # A pack whose actions differ from the buffer's, or that ends before the steps the ring still holds.
+    chunk = tmp_path / "altered" / "actions" / "00000000-00000500.npz"
+    with np.load(chunk) as data:
+        actions = data["actions"].copy()
+    actions[450] = -actions[450]
+    np.savez_compressed(chunk, actions=actions)
+    altered = chunk.read_bytes()
+    with pytest.raises(rundir.RunDirError, match="but differs from them"):
+        packed.pack(moved, tmp_path / "altered")
+    late = tmp_path / "m3" / "b"
+    shutil.copytree(straight, late)  # at step 1500 the ring holds steps 900-1499 only
+    with pytest.raises(rundir.RunDirError, match="pack at least once every buffer's length"):
+        packed.pack(late, tmp_path / "altered")
+    assert chunk.read_bytes() == altered and not (tmp_path / "altered" / "actions" / "00000500-00001500.npz").exists()
 
 
 def test_the_grid_script_continues_a_committed_pack_and_drops_it_once_the_run_lands(tmp_path: Path) -> None:
@@ -385,7 +435,7 @@ def test_packing_refuses_what_it_cannot_carry(monkeypatch, capsys, tmp_path: Pat
     packed.pack(sac, tmp_path / "pack")
     assert run_cli(["checkpoint", "unpack", str(tmp_path / "pack"), str(sac)], monkeypatch) == 2
     assert "exists and is not empty" in capsys.readouterr().err
-    (tmp_path / "pack" / "actions.npz").write_bytes(b"not a zip")
+    (tmp_path / "pack" / "actions" / "00000000-00000500.npz").write_bytes(b"not a zip")
     assert run_cli(["checkpoint", "unpack", str(tmp_path / "pack"), str(tmp_path / "r2")], monkeypatch) == 2
     err = capsys.readouterr().err
     assert "cannot read the pack" in err and len(err.strip().splitlines()) == 1

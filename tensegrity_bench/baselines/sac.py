@@ -307,6 +307,11 @@ def export_onnx(agent: SACAgent, path: Path, name: str, morphology: str = "") ->
     return write_onnx(agent.policy_nn(), path, _meta(agent, name, morphology))
 
 
+def replay_capacity(config: SACConfig) -> int:
+    """Rows of a run's replay buffer: ``buffer_size``, or the run's steps where fewer."""
+    return min(config.buffer_size, config.steps)
+
+
 def episode_seed(seed: int, episode: int, stream: int = 0) -> int:
     """The reset seed of a run's training ``episode`` (stream 0), or of its evaluation at step ``episode`` (1)."""
     return int(np.random.SeedSequence([seed, stream, episode]).generate_state(1)[0])
@@ -332,7 +337,7 @@ def train(
     agent = SACAgent(config, env)
     agent.policy_module()  # scripted now: fails before training, immune to source edits during the run
     digest = env.unwrapped.morphology.digest  # type: ignore[attr-defined]
-    buffer = ReplayBuffer.for_env(min(config.buffer_size, config.steps), env)
+    buffer = ReplayBuffer.for_env(replay_capacity(config), env)
     rng = np.random.default_rng(config.seed)
     step = episode = 0
     wall_offset = 0.0

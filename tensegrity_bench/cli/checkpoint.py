@@ -18,13 +18,18 @@ app = typer.Typer(
 @app.command("pack")
 def pack_cmd(
     run: Annotated[Path, typer.Argument(help="A SAC run directory with a checkpoint (it may be training).")],
-    dest: Annotated[Path, typer.Argument(help="The pack folder to write (an older pack of the same run is replaced).")],
+    dest: Annotated[
+        Path,
+        typer.Argument(help="The pack folder to write (an older pack of the same run keeps its chunks, one is added)."),
+    ],
 ) -> None:
     """Write RUN's checkpoint to DEST as networks, optimizers and RNG states plus the actions taken.
 
-    A pack is ~24 bytes a step at 3 bars plus the networks (~10 MB at 300k steps) instead of the
-    replay buffer's ~340 bytes a step; `tbench checkpoint unpack` rebuilds the buffer by replaying the
-    actions in a fresh env. Only SAC runs (g-sac, m-sac) whose buffer still holds every step pack.
+    A pack is ~24 bytes a step at 3 bars plus the networks (~2.6 MB) instead of the replay buffer's
+    ~340 bytes a step; `tbench checkpoint unpack` rebuilds the buffer by replaying the actions in a
+    fresh env. The actions lie in chunks that never change: packing over an older pack of the run
+    keeps its chunks and adds one for the steps since. A ring buffer smaller than the run packs as
+    long as the older pack ends inside the steps it still holds. Only SAC runs (g-sac, m-sac) pack.
     """
     from tensegrity_bench.baselines import packed, rundir
 
