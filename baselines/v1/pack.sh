@@ -4,8 +4,8 @@
 # checkpoint. Safe while the runs train (each pack copies a consistent checkpoint). Run it before a
 # session ends, then commit baselines/v1/packed/. Packing over an older pack keeps its action
 # chunks and adds one (~22 bytes a step) plus the networks (~2.6 MB), so git grows only by what is
-# new. MAX_STEPS skips runs longer than that (unpacking replays every step so far, ~450 steps/s on a
-# Zen 1 EPYC). An optional argument is a shell pattern on run names.
+# new. MAX_STEPS skips runs longer than that (unpacking replays every step so far: ~450 steps/s on a
+# Zen 1 EPYC, ~1,300 on a Zen 3). An optional argument is a shell pattern on run names.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 TBENCH=${TBENCH:-.venv/bin/tbench}
