@@ -25,7 +25,7 @@ def pack_cmd(
 ) -> None:
     """Write RUN's checkpoint to DEST as networks, optimizers and RNG states plus the actions taken.
 
-    A pack is ~24 bytes a step at 3 bars plus the networks (~2.6 MB) instead of the replay buffer's
+    A pack is ~22 bytes a step at 3 bars plus the networks (~2.6 MB) instead of the replay buffer's
     ~340 bytes a step; `tbench checkpoint unpack` rebuilds the buffer by replaying the actions in a
     fresh env. The actions lie in chunks that never change: packing over an older pack of the run
     keeps its chunks and adds one for the steps since. A ring buffer smaller than the run packs as
