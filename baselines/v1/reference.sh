@@ -45,7 +45,7 @@ extend() {  # extend ALGO TASK: the seed-0 run continued from its 300k checkpoin
   local base=$1-$2-3bar-s0-300k name=$1-$2-3bar-s0-1500k
   # shellcheck disable=SC2053  # $ONLY is a pattern on purpose
   [[ $name == $ONLY ]] || return 0
-  if [ ! -f "runs/v1/$name/config.json" ]; then
+  if [ ! -f "runs/v1/$name/config.json" ] && [ ! -f "baselines/v1/packed/$name/packed.json" ]; then
     if [ ! -f "runs/v1/$base/policy.pt" ] || [ ! -f "runs/v1/$base/checkpoint/state.pt" ]; then
       # The 300k checkpoint lives only on the machine that trained it; a resumed run equals one trained
       # straight through (tests/test_baselines.py), so elsewhere the 1.5M run starts from step 0.
