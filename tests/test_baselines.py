@@ -377,6 +377,7 @@ def test_a_run_longer_than_its_buffer_packs_in_chunks_that_never_change(tmp_path
     with pytest.raises(rundir.RunDirError, match="pack at least once every buffer's length"):
         packed.pack(late, tmp_path / "altered")
     assert chunk.read_bytes() == altered and not (tmp_path / "altered" / "actions" / "00000500-00001500.npz").exists()
+    assert not (tmp_path / ".altered.tmp").exists()
 
 
 def test_the_grid_script_continues_a_committed_pack_and_drops_it_once_the_run_lands(tmp_path: Path) -> None:

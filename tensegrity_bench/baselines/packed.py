@@ -139,7 +139,11 @@ def pack(run: Path, dest: Path) -> dict[str, Any]:
     # the actions of steps step - held .. step - 1, in step order (ring rows from the oldest on)
     first = step - held
     actions = arrays["actions"][np.arange(first, step) % capacity] if held == capacity else arrays["actions"]
-    chunks = _kept_chunks(dest, old, actions, first) if old is not None else []
+    try:
+        chunks = _kept_chunks(dest, old, actions, first) if old is not None else []
+    except rundir.RunDirError:
+        shutil.rmtree(staging)  # a refused pack leaves nothing behind
+        raise
     (staging / CHUNKS).mkdir()
     for a, b in chunks:
         shutil.copy2(dest / CHUNKS / _chunk_name(a, b), staging / CHUNKS / _chunk_name(a, b))
