@@ -36,7 +36,7 @@ def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[st
         # v1: the grid's landed seeds so far
         *[("v1", [algo, str(seed)]) for algo in ("m-sac", "td3", "ppo") for seed in range(3)],
         *[("v1", ["m-sac", str(seed)]) for seed in (3, 4)],  # M-SAC's seeds 3-4: the central comparison's five
-        ("v1", ["g-sac-2", "3"]),  # G-SAC-2's seed 3
+        *[("v1", ["g-sac-2", str(seed)]) for seed in (3, 4)],  # G-SAC-2's seeds 3-4: the five
         *[("v1", ["m-sac", str(seed), "trajectory", "robustness"]) for seed in range(3)],
         *[("v1", [algo, str(seed), "trajectory"]) for algo in ("td3", "ppo") for seed in range(3)],
         *[
@@ -139,7 +139,7 @@ def test_seed_stats_compares_g_sac_2_and_m_sac_on_every_primitive_of_the_committ
     assert {(c.task, c.at) for c in found} == {
         (t, at) for t in ("tracking", "turn-ccw", "turn-cw") for at in (100, 200, 300)
     }
-    assert all(len(c.a) >= 4 and len(c.b) == 5 for c in found)
+    assert all(len(c.a) == 5 and len(c.b) == 5 for c in found)
 
 
 @pytest.mark.parametrize(
