@@ -7,11 +7,25 @@
 # A run with no local checkpoint but a committed pack (baselines/v1/packed/NAME, written by
 # baselines/v1/pack.sh on an earlier machine) is unpacked first and resumed; once it finishes, its
 # pack is removed and its carry history (carried.json) is kept with the committed copy.
+# Each run is held (flock on runs/v1/.NAME.lock) while a lane works on it: a second lane that reaches
+# it says "busy:" and goes on to its next run, so lanes may share a pattern and split its runs.
 train_run() {
-  local name=$1; shift
-  local dir=runs/v1/$name keep=baselines/v1/runs/$name pack=baselines/v1/packed/$name
+  local name=$1 lock
   # shellcheck disable=SC2053  # $ONLY is a pattern on purpose
   [[ $name == $ONLY ]] || return 0
+  mkdir -p runs/v1
+  exec {lock}>"runs/v1/.$name.lock"
+  if flock -n "$lock"; then
+    _train_run "$@"
+  else
+    echo "busy:      $name (another lane has it)"
+  fi
+  exec {lock}>&-
+}
+
+_train_run() {  # train_run's work, under the run's lock
+  local name=$1; shift
+  local dir=runs/v1/$name keep=baselines/v1/runs/$name pack=baselines/v1/packed/$name
   if [ ! -f "$dir/policy.pt" ] && [ ! -f "$dir/checkpoint/state.pt" ] && [ -f "$pack/packed.json" ]; then
     rm -rf "$dir"; echo "unpack:    $name"; "$TBENCH" checkpoint unpack "$pack" "$dir"
   fi

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import shutil
 from pathlib import Path
 
@@ -292,6 +293,11 @@ def test_resume_with_a_larger_budget_continues_as_if_it_had_had_it(monkeypatch, 
     assert run_cli(["train", "--resume", str(extended), "--steps", "400"], monkeypatch) == 2
     assert "its checkpoint is at step 500 already" in capsys.readouterr().err
     assert json.loads((extended / "config.json").read_text())["steps"] == 500  # a refused resume changes nothing
+    with rundir.locked(extended):  # held, as by another process still training it
+        assert run_cli(["train", "--resume", str(extended), "--steps", "1000"], monkeypatch) == 2
+    err = capsys.readouterr().err
+    assert f"is being trained by another process (pid {os.getpid()})" in err and err.count("\n") == 1
+    assert json.loads((extended / "config.json").read_text())["steps"] == 500
     assert run_cli(["train", "--resume", str(extended), "--steps", "1000"], monkeypatch) == 0
     assert "extending" in capsys.readouterr().out
     assert json.loads((extended / "config.json").read_text())["steps"] == 1000
@@ -407,6 +413,30 @@ def test_the_grid_script_continues_a_committed_pack_and_drops_it_once_the_run_la
     assert (keep / "policy.pt").is_file() and len(json.loads((keep / "carried.json").read_text())) == 1
     assert not (tmp_path / "baselines" / "v1" / "packed" / name).exists()
     assert torch.load(tmp_path / "runs" / "v1" / name / "checkpoint" / "state.pt", weights_only=False)["step"] == 1000
+
+
+def test_a_grid_lane_skips_a_run_another_lane_holds(tmp_path: Path) -> None:
+    """baselines/train.sh on a run whose lane lock another lane holds: "busy:", its folder untouched."""
+    import fcntl
+    import subprocess
+
+    name, script = "m-sac-tracking-s0", Path(__file__).parents[1] / "baselines" / "train.sh"
+    run = tmp_path / "runs" / "v1" / name
+    run.mkdir(parents=True)
+    (run / "curve.csv").write_text("the other lane's\n")
+
+    def train_run() -> subprocess.CompletedProcess[str]:
+        command = f"set -euo pipefail; source {script}; ONLY='*' STEPS=10 train_run {name} --algo m-sac"
+        env = {"PATH": "/usr/bin:/bin", "TBENCH": "false", "HOME": str(tmp_path)}
+        return subprocess.run(["bash", "-c", command], cwd=tmp_path, env=env, capture_output=True, text=True)
+
+    with (tmp_path / "runs" / "v1" / f".{name}.lock").open("w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        done = train_run()
+    assert done.returncode == 0 and done.stdout.startswith("busy:"), done.stdout + done.stderr
+    assert (run / "curve.csv").read_text() == "the other lane's\n"
+    done = train_run()  # free again: the lane takes it (and here fails, TBENCH being `false`)
+    assert done.returncode != 0 and done.stdout.startswith("start:"), done.stdout + done.stderr
 
 
 def test_packing_refuses_what_it_cannot_carry(monkeypatch, capsys, tmp_path: Path) -> None:

@@ -8,6 +8,7 @@
 # and starts the rest; each finished run is copied to baselines/v1/runs/NAME/ (baselines/train.sh).
 # An optional argument is a shell pattern on run names, so two lanes can run side by side, e.g.
 #   bash baselines/v1/reference.sh 'g-sac-2-*-s0-300k' & bash baselines/v1/reference.sh 'm-sac-*'
+# Lanes may also share a pattern: a run one lane trains is "busy:" to the others (train.sh's lock).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 TBENCH=${TBENCH:-.venv/bin/tbench}

@@ -5,13 +5,17 @@ Layout of ``DIR``:
     curve.csv        one row per finished episode (step, wall_time_s, episodic_return, ...) and per eval
     checkpoint/      the latest checkpoint (written to a temporary folder, then renamed into place)
     policy.pt        the exported policy file (see tensegrity_bench.policy)
+    .lock            held (flock) by the ``tbench train`` that trains the run, with its pid
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
+import os
 import shutil
+from collections.abc import Iterator
 from dataclasses import asdict
 from pathlib import Path
 from typing import Annotated, Any
@@ -98,6 +102,37 @@ def checkpoint_step(run: Path) -> int:
         return int(torch.load(path, weights_only=False, map_location="cpu")["step"])
     except Exception as err:  # a truncated or foreign file: pickle, zip and key errors alike
         raise RunDirError(f"--resume {run}: checkpoint/state.pt is unreadable ({type(err).__name__})") from None
+
+
+LOCK = ".lock"
+
+
+@contextlib.contextmanager
+def locked(run: Path) -> Iterator[None]:
+    """Hold ``run``'s lock while it trains: a second process that asks for it (``tbench train
+    --resume`` of the same run) gets a one-line error naming the holder's pid, before it writes
+    anything. The lock is the kernel's (flock), so it goes with its process, however that ends; the
+    file stays (with the last holder's pid) and is harmless. Where flock is missing (not POSIX) it
+    does nothing."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    with (run / LOCK).open("a+") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "?"
+            raise RunDirError(
+                f"{run} is being trained by another process (pid {holder}); wait for it to end or stop it"
+            ) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"{os.getpid()}\n")
+        fh.flush()
+        yield
 
 
 class Curve:

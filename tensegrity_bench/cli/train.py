@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 from pathlib import Path
@@ -102,6 +103,7 @@ def train(
 
         if importlib.util.find_spec("tensorboard") is None:
             raise UserError("--tensorboard needs the tensorboard package: pip install 'tensegrity-bench[tensorboard]'")
+    held = contextlib.ExitStack()  # the run's lock (rundir.locked), from its first write to training's end
     if resume is not None:
         try:
             raw = rundir.read_config(resume)
@@ -134,6 +136,10 @@ def train(
                 check_device(config.device)
             except ValueError as err:
                 raise UserError(f"--resume {resume}: {err} (--device moves the run)") from None
+        try:
+            held.enter_context(rundir.locked(resume))
+        except rundir.RunDirError as err:
+            raise UserError(str(err)) from None
         if changes:
             if "steps" in changes:
                 typer.echo(f"extending {resume} from {config.steps} to {steps} env steps (checkpoint at {done})")
@@ -195,6 +201,7 @@ def train(
         config = SACConfig(layers=layers, **common) if algo in ("g-sac", "m-sac") else SB3Config(**common)
         try:
             rundir.write_config(run, config)
+            held.enter_context(rundir.locked(run))
         except rundir.RunDirError as err:
             raise UserError(str(err)) from None
 
@@ -202,7 +209,7 @@ def train(
     total = config.steps
     if isinstance(config, SB3Config) and config.algo == "ppo":
         total = -(-config.steps // config.n_steps) * config.n_steps
-    with progress_bar() as bar:
+    with held, progress_bar() as bar:
         job = bar.add_task(f"{run.name}", total=total)
 
         def progress(step: int, sps: float, recent: float | None) -> None:
