@@ -114,57 +114,58 @@ def pack(run: Path, dest: Path) -> dict[str, Any]:
             raise rundir.RunDirError(f"{dest} exists and is not a pack of {run.name}: choose another folder")
     capacity = replay_capacity(rundir.config_from_json(run, config, SACConfig))
     staging = dest.with_name(f".{dest.name}.tmp")
-    held = step = pos = -1
-    for _ in range(3):  # a training run swaps in a new checkpoint every few minutes: copy until both files agree
-        if staging.exists():
-            shutil.rmtree(staging)
-        staging.mkdir(parents=True)
-        try:
-            shutil.copytree(run / "checkpoint", staging / "checkpoint")
-            step = int(torch.load(staging / "checkpoint" / "state.pt", weights_only=False, map_location="cpu")["step"])
-            with np.load(staging / "checkpoint" / "replay.npz") as data:
-                arrays = {name: data[name] for name in REPLAY_FIELDS}
-                pos = int(data["pos"])
-        except (OSError, KeyError, ValueError):
-            continue
-        held = len(arrays["rewards"])
-        if held == min(step, capacity) and pos == step % capacity:
-            break
-    else:
-        shutil.rmtree(staging)
-        raise rundir.RunDirError(
-            f"{run}: its replay buffer holds {held} steps up to row {pos}, which does not fit step {step} of a"
-            f" {capacity}-step buffer (the checkpoint changed while it was copied, or is not this run's)"
-        )
-    # the actions of steps step - held .. step - 1, in step order (ring rows from the oldest on)
-    first = step - held
-    actions = arrays["actions"][np.arange(first, step) % capacity] if held == capacity else arrays["actions"]
-    try:
+    try:  # a refused or failed pack leaves nothing behind
+        held = step = pos = -1
+        for _ in range(3):  # a training run swaps in a new checkpoint every few minutes: copy until both files agree
+            if staging.exists():
+                shutil.rmtree(staging)
+            staging.mkdir(parents=True)
+            try:
+                shutil.copytree(run / "checkpoint", staging / "checkpoint")
+                step = int(
+                    torch.load(staging / "checkpoint" / "state.pt", weights_only=False, map_location="cpu")["step"]
+                )
+                with np.load(staging / "checkpoint" / "replay.npz") as data:
+                    arrays = {name: data[name] for name in REPLAY_FIELDS}
+                    pos = int(data["pos"])
+            except (OSError, KeyError, ValueError):
+                continue
+            held = len(arrays["rewards"])
+            if held == min(step, capacity) and pos == step % capacity:
+                break
+        else:
+            raise rundir.RunDirError(
+                f"{run}: its replay buffer holds {held} steps up to row {pos}, which does not fit step {step} of a"
+                f" {capacity}-step buffer (the checkpoint changed while it was copied, or is not this run's)"
+            )
+        # the actions of steps step - held .. step - 1, in step order (ring rows from the oldest on)
+        first = step - held
+        actions = arrays["actions"][np.arange(first, step) % capacity] if held == capacity else arrays["actions"]
         chunks = _kept_chunks(dest, old, actions, first) if old is not None else []
-    except rundir.RunDirError:
-        shutil.rmtree(staging)  # a refused pack leaves nothing behind
+        (staging / CHUNKS).mkdir()
+        for a, b in chunks:
+            shutil.copy2(dest / CHUNKS / _chunk_name(a, b), staging / CHUNKS / _chunk_name(a, b))
+        done = chunks[-1][1] if chunks else 0
+        if done < step:
+            np.savez_compressed(staging / CHUNKS / _chunk_name(done, step), actions=actions[done - first :])
+            chunks.append((done, step))
+        meta = {
+            "format": FORMAT,
+            "run": run.name,
+            "algo": config["algo"],
+            "step": step,
+            "pos": pos,
+            "chunks": [list(c) for c in chunks],
+            "replay_sha256": _digest(arrays),
+            "packed_on": provenance(),
+        }
+        _copy_run_files(run, staging)
+        (staging / "checkpoint" / "state.pt").rename(staging / "state.pt")
+        shutil.rmtree(staging / "checkpoint")
+        (staging / MARKER).write_text(json.dumps(meta, indent=1) + "\n")
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
         raise
-    (staging / CHUNKS).mkdir()
-    for a, b in chunks:
-        shutil.copy2(dest / CHUNKS / _chunk_name(a, b), staging / CHUNKS / _chunk_name(a, b))
-    done = chunks[-1][1] if chunks else 0
-    if done < step:
-        np.savez_compressed(staging / CHUNKS / _chunk_name(done, step), actions=actions[done - first :])
-        chunks.append((done, step))
-    meta = {
-        "format": FORMAT,
-        "run": run.name,
-        "algo": config["algo"],
-        "step": step,
-        "pos": pos,
-        "chunks": [list(c) for c in chunks],
-        "replay_sha256": _digest(arrays),
-        "packed_on": provenance(),
-    }
-    _copy_run_files(run, staging)
-    (staging / "checkpoint" / "state.pt").rename(staging / "state.pt")
-    shutil.rmtree(staging / "checkpoint")
-    (staging / MARKER).write_text(json.dumps(meta, indent=1) + "\n")
     rundir.replace_dir(staging, dest)
     return meta
 
