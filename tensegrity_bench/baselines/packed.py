@@ -115,29 +115,8 @@ def pack(run: Path, dest: Path) -> dict[str, Any]:
     capacity = replay_capacity(rundir.config_from_json(run, config, SACConfig))
     staging = dest.with_name(f".{dest.name}.tmp")
     try:  # a refused or failed pack leaves nothing behind
-        held = step = pos = -1
-        for _ in range(3):  # a training run swaps in a new checkpoint every few minutes: copy until both files agree
-            if staging.exists():
-                shutil.rmtree(staging)
-            staging.mkdir(parents=True)
-            try:
-                shutil.copytree(run / "checkpoint", staging / "checkpoint")
-                step = int(
-                    torch.load(staging / "checkpoint" / "state.pt", weights_only=False, map_location="cpu")["step"]
-                )
-                with np.load(staging / "checkpoint" / "replay.npz") as data:
-                    arrays = {name: data[name] for name in REPLAY_FIELDS}
-                    pos = int(data["pos"])
-            except (OSError, KeyError, ValueError):
-                continue
-            held = len(arrays["rewards"])
-            if held == min(step, capacity) and pos == step % capacity:
-                break
-        else:
-            raise rundir.RunDirError(
-                f"{run}: its replay buffer holds {held} steps up to row {pos}, which does not fit step {step} of a"
-                f" {capacity}-step buffer (the checkpoint changed while it was copied, or is not this run's)"
-            )
+        step, pos, arrays = _copy_checkpoint(run, staging, capacity)
+        held = len(arrays["rewards"])
         # the actions of steps step - held .. step - 1, in step order (ring rows from the oldest on)
         first = step - held
         actions = arrays["actions"][np.arange(first, step) % capacity] if held == capacity else arrays["actions"]
@@ -168,6 +147,34 @@ def pack(run: Path, dest: Path) -> dict[str, Any]:
         raise
     rundir.replace_dir(staging, dest)
     return meta
+
+
+def _copy_checkpoint(run: Path, staging: Path, capacity: int) -> tuple[int, int, dict[str, np.ndarray]]:
+    """Copy ``run``'s checkpoint into ``staging/checkpoint`` until its state and replay agree: (step, pos, replay).
+
+    A training run swaps in a new checkpoint every few minutes, so a copy may pair one checkpoint's
+    state with another's replay; three tries, then :class:`rundir.RunDirError`.
+    """
+    held = step = pos = -1
+    for _ in range(3):
+        if staging.exists():
+            shutil.rmtree(staging)
+        staging.mkdir(parents=True)
+        try:
+            shutil.copytree(run / "checkpoint", staging / "checkpoint")
+            step = int(torch.load(staging / "checkpoint" / "state.pt", weights_only=False, map_location="cpu")["step"])
+            with np.load(staging / "checkpoint" / "replay.npz") as data:
+                arrays = {name: data[name] for name in REPLAY_FIELDS}
+                pos = int(data["pos"])
+        except (OSError, KeyError, ValueError):
+            continue
+        held = len(arrays["rewards"])
+        if held == min(step, capacity) and pos == step % capacity:
+            return step, pos, arrays
+    raise rundir.RunDirError(
+        f"{run}: its replay buffer holds {held} steps up to row {pos}, which does not fit step {step} of a"
+        f" {capacity}-step buffer (the checkpoint changed while it was copied, or is not this run's)"
+    )
 
 
 def _kept_chunks(dest: Path, old: dict[str, Any], actions: np.ndarray, first: int) -> list[tuple[int, int]]:
