@@ -44,7 +44,7 @@ def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[st
             for seed in range(3)
         ],
         *[("v1", ["g-sac-1", str(seed), "cross-morphology"]) for seed in range(3)],  # the depth ablation
-        *[("v1", ["g-sac-3", str(seed), "cross-morphology"]) for seed in (0, 1)],  # its landed G-SAC-3 seeds
+        *[("v1", ["g-sac-3", str(seed), "cross-morphology"]) for seed in (0, 1, 2)],  # its G-SAC-3 seeds
     ],
 )
 def test_every_reference_result_exists_and_is_on_its_board(version: str, args: list[str]) -> None:
