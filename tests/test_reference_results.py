@@ -43,8 +43,9 @@ def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[st
             ("v1", ["g-sac-2", str(seed), "nominal", "trajectory", "robustness", "cross-morphology"])
             for seed in range(3)
         ],
-        *[("v1", ["g-sac-1", str(seed), "cross-morphology"]) for seed in range(3)],  # the depth ablation
-        *[("v1", ["g-sac-3", str(seed), "cross-morphology"]) for seed in (0, 1, 2)],  # its G-SAC-3 seeds
+        *[  # the depth ablation
+            ("v1", [algo, str(seed), "cross-morphology"]) for algo in ("g-sac-1", "g-sac-3") for seed in range(3)
+        ],
     ],
 )
 def test_every_reference_result_exists_and_is_on_its_board(version: str, args: list[str]) -> None:
