@@ -260,7 +260,7 @@ def provenance_columns(results: Results) -> dict[str, str]:
     machine = made.get("machine") or {}
     packages = made.get("packages") or {}
     return {
-        "cpu": str(machine.get("cpu") or "unknown"),
+        "cpu": str(machine.get("cpu") or "unknown") + (f" ({machine['cpu_id']})" if machine.get("cpu_id") else ""),
         "isa": " ".join(machine.get("isa") or []) or "unknown",
         "os": str(made.get("os") or "unknown"),
         "python": str(made.get("python") or "unknown"),

@@ -19,18 +19,38 @@ PACKAGES = ("tensegrity-bench", "mujoco", "torch", "numpy", "scipy", "gymnasium"
 
 
 def machine() -> dict[str, object]:
-    """CPU model, logical cores, and the ISA extensions it has (Linux: /proc/cpuinfo)."""
-    model, flags = platform.processor() or platform.machine(), set()
+    """CPU model, logical cores, the ISA extensions it has and the CPU's family/model (Linux: /proc/cpuinfo).
+
+    ``cpu_id`` (vendor, family, model, stepping) tells apart two generations sold under one model
+    name (an AMD EPYC Zen 2 and Zen 3 both read "AMD EPYC"); it is None where /proc/cpuinfo is absent.
+    """
     cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.is_file():
-        for line in cpuinfo.read_text().splitlines():
-            key, _, value = line.partition(":")
-            if key.strip() == "model name":
-                model = value.strip()
-            elif key.strip() == "flags":
-                flags = set(value.split())
-                break
-    return {"cpu": model, "cores": os.cpu_count(), "isa": [f for f in FLAGS_OF_INTEREST if f in flags]}
+    text = cpuinfo.read_text() if cpuinfo.is_file() else ""
+    parsed = parse_cpuinfo(text, platform.processor() or platform.machine())
+    return {"cpu": parsed["cpu"], "cores": os.cpu_count(), "isa": parsed["isa"], "cpu_id": parsed["cpu_id"]}
+
+
+def parse_cpuinfo(text: str, default_model: str = "") -> dict[str, object]:
+    """``cpu``, ``isa`` and ``cpu_id`` of the first processor that /proc/cpuinfo's ``text`` lists."""
+    fields: dict[str, str] = {}
+    for line in text.splitlines():
+        if not line.strip():
+            if fields:
+                break  # the first processor's block ends
+            continue
+        key, _, value = line.partition(":")
+        fields.setdefault(key.strip(), value.strip())
+    parts = [fields.get("vendor_id")] + [
+        f"{name} {fields[key]}"
+        for name, key in (("family", "cpu family"), ("model", "model"), ("stepping", "stepping"))
+        if key in fields
+    ]
+    flags = set(fields.get("flags", "").split())
+    return {
+        "cpu": fields.get("model name") or default_model,
+        "isa": [f for f in FLAGS_OF_INTEREST if f in flags],
+        "cpu_id": " ".join(p for p in parts if p) or None,
+    }
 
 
 def _version(package: str) -> str | None:

@@ -200,6 +200,11 @@ def test_rows_carry_the_results_provenance_and_old_boards_still_read(tmp_path: P
     res = write(tmp_path, "q.json", fake_results("nominal", "q01"))  # made before provenance existed
     assert submit([str(res), "--name", "no-prov", "--root", str(root)], monkeypatch, capsys)[0] == 0
     assert {r["cpu"] for r in read_board(path) if r["submission"] == "no-prov"} == {"unknown"}
+    made["machine"] |= {"cpu_id": "AuthenticAMD family 23 model 49 stepping 0"}  # recorded from 2026-12-24
+    res = write(tmp_path, "r.json", {**fake_results("nominal", "r01"), "provenance": made})
+    assert submit([str(res), "--name", "with-id", "--root", str(root)], monkeypatch, capsys)[0] == 0
+    cpus = {r["cpu"] for r in read_board(path) if r["submission"] == "with-id"}
+    assert cpus == {"Some CPU (AuthenticAMD family 23 model 49 stepping 0)"}
 
 
 def test_forged_summaries_and_failed_episodes_and_repeated_seeds(tmp_path: Path, monkeypatch, capsys) -> None:

@@ -168,7 +168,8 @@ def bench(
         table.add_row(*row)
     Console().print(table)
     info = result["machine"]
-    typer.echo(f"machine: {info['cpu']}, {info['cores']} logical cores, {' '.join(info['isa']) or 'no AVX2'}")
+    cpu = f"{info['cpu']} ({info['cpu_id']})" if info.get("cpu_id") else info["cpu"]
+    typer.echo(f"machine: {cpu}, {info['cores']} logical cores, {' '.join(info['isa']) or 'no AVX2'}")
 
 
 def bench_eval(

@@ -27,7 +27,8 @@ def reproduce_cmd(
 
     Bit-identical numbers are expected only on the same machine and library versions as the
     committed run (its provenance); elsewhere the means should fall inside the committed 95 %
-    intervals and Welch's t-test should not separate the two runs' episodes.
+    intervals and Welch's t-test should not separate the two runs' episodes. A record without the
+    CPU's family and model (made before 2026-12-24) is matched on the CPU's name, and says so.
     """
     from tensegrity_bench.evaluation.reproduce import reproduce
     from tensegrity_bench.evaluation.results import ResultsError
@@ -71,7 +72,12 @@ def reproduce_cmd(
     console.print(table)
     inside = sum(c.inside for c in report.checks)
     separated = sum(c.p_value is not None and c.p_value < 0.05 for c in report.checks)
-    machine = "the same machine and library versions" if report.same_machine else "another machine or library versions"
+    if not report.same_machine:
+        machine = "another machine or library versions"
+    elif report.cpu_id_compared:
+        machine = "the same machine and library versions"
+    else:  # the committed record predates the CPU's family/model in provenance
+        machine = "the same CPU name, ISA flags and library versions; the record has no CPU family/model"
     console.print(
         f"{inside} of {len(report.checks)} cell metrics inside the committed 95 % interval; "
         f"{separated} with Welch p < 0.05; bit-identical: {'yes' if report.identical else 'no'} "
@@ -83,6 +89,7 @@ def reproduce_cmd(
         record = {
             "results": report.path,
             "same_machine": report.same_machine,
+            "cpu_id_compared": report.cpu_id_compared,
             "identical": report.identical,
             "checks": [{**asdict(c), "inside": c.inside} for c in report.checks],
         }

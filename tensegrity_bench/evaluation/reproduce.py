@@ -53,6 +53,7 @@ class Reproduction:
     path: str
     checks: tuple[MetricCheck, ...]
     same_machine: bool  # the same CPU model, ISA flags and library versions as the committed run
+    cpu_id_compared: bool  # both records carry the CPU's family/model (records before 2026-12-24 do not)
     committed_provenance: dict[str, Any] | None
     new_results: Results
 
@@ -61,11 +62,21 @@ class Reproduction:
         return all(c.identical for c in self.checks)
 
 
-def _same_machine(old: dict[str, Any] | None, new: dict[str, Any]) -> bool:
+def _same_machine(old: dict[str, Any] | None, new: dict[str, Any]) -> tuple[bool, bool]:
+    """Whether two provenances name one machine and library versions, and whether their CPU ids were compared.
+
+    A record made before ``machine()`` kept the CPU's family and model is compared on its name, cores and
+    ISA flags alone, so two generations sold under one name read as the same machine.
+    """
     if old is None:  # files made before provenance was recorded
-        return False
-    keys = ("machine", "packages", "python")
-    return all(old.get(k) == new.get(k) for k in keys)
+        return False, False
+    old_machine, new_machine = dict(old.get("machine") or {}), dict(new.get("machine") or {})
+    compared = bool(old_machine.get("cpu_id") and new_machine.get("cpu_id"))
+    if not compared:
+        old_machine.pop("cpu_id", None)
+        new_machine.pop("cpu_id", None)
+    same = old_machine == new_machine and all(old.get(k) == new.get(k) for k in ("packages", "python"))
+    return same, compared
 
 
 def _welch(a: np.ndarray, b: np.ndarray) -> float | None:
@@ -129,4 +140,5 @@ def reproduce(path: Path, workers: int | None = None) -> Reproduction:
                 )
             )
     old_prov = results.provenance or None
-    return Reproduction(str(path), tuple(checks), _same_machine(old_prov, provenance()), old_prov, new)
+    same, compared = _same_machine(old_prov, provenance())
+    return Reproduction(str(path), tuple(checks), same, compared, old_prov, new)
