@@ -15,14 +15,18 @@ from pathlib import Path
 
 # ISA extensions a policy's matmuls (and so the last bits of its actions) depend on.
 FLAGS_OF_INTEREST = ("avx2", "fma", "avx512f", "avx512_vnni", "avx512_bf16", "amx_tile", "amx_bf16")
+# /proc/cpuinfo's fields that identify a CPU's generation beyond its marketing name: (label, key).
+ID_FIELDS_X86 = (("family", "cpu family"), ("model", "model"), ("stepping", "stepping"))
+ID_FIELDS_ARM = (("implementer", "CPU implementer"), ("part", "CPU part"), ("variant", "CPU variant"))
 PACKAGES = ("tensegrity-bench", "mujoco", "torch", "numpy", "scipy", "gymnasium", "stable-baselines3")
 
 
 def machine() -> dict[str, object]:
     """CPU model, logical cores, the ISA extensions it has and the CPU's family/model (Linux: /proc/cpuinfo).
 
-    ``cpu_id`` (vendor, family, model, stepping) tells apart two generations sold under one model
-    name (an AMD EPYC Zen 2 and Zen 3 both read "AMD EPYC"); it is None where /proc/cpuinfo is absent.
+    ``cpu_id`` (x86: vendor, family, model, stepping; Arm: implementer, part, variant) tells apart two
+    generations sold under one name (an AMD EPYC Zen 2 and Zen 3 both read "AMD EPYC"); it is None
+    where /proc/cpuinfo is absent.
     """
     cpuinfo = Path("/proc/cpuinfo")
     text = cpuinfo.read_text() if cpuinfo.is_file() else ""
@@ -40,11 +44,8 @@ def parse_cpuinfo(text: str, default_model: str = "") -> dict[str, object]:
             continue
         key, _, value = line.partition(":")
         fields.setdefault(key.strip(), value.strip())
-    parts = [fields.get("vendor_id")] + [
-        f"{name} {fields[key]}"
-        for name, key in (("family", "cpu family"), ("model", "model"), ("stepping", "stepping"))
-        if key in fields
-    ]
+    names = ID_FIELDS_X86 if "vendor_id" in fields else ID_FIELDS_ARM
+    parts = [fields.get("vendor_id")] + [f"{name} {fields[key]}" for name, key in names if key in fields]
     flags = set(fields.get("flags", "").split())
     return {
         "cpu": fields.get("model name") or default_model,

@@ -25,6 +25,8 @@ def test_two_generations_of_one_name_get_different_cpu_ids() -> None:
     zen2, zen3 = parse_cpuinfo(ZEN2), parse_cpuinfo(ZEN3)
     assert zen2 == {"cpu": "AMD EPYC", "isa": ["avx2", "fma"], "cpu_id": "AuthenticAMD family 23 model 49 stepping 0"}
     assert zen3["cpu"] == zen2["cpu"] and zen3["cpu_id"] == "AuthenticAMD family 25 model 1 stepping 0"
+    graviton = "processor\t: 0\nFeatures\t: fp asimd\nCPU implementer\t: 0x41\nCPU part\t: 0xd0c\nCPU variant\t: 0x3\n"
+    assert parse_cpuinfo(graviton, "aarch64")["cpu_id"] == "implementer 0x41 part 0xd0c variant 0x3"
     assert parse_cpuinfo("", "x86_64") == {"cpu": "x86_64", "isa": [], "cpu_id": None}  # no /proc/cpuinfo
     here = machine()
     assert set(here) == {"cpu", "cores", "isa", "cpu_id"} and isinstance(here["cores"], int)
