@@ -330,10 +330,10 @@ def test_reproduce_reruns_a_results_file_and_refuses_another_policy(
     monkeypatch.setenv("COLUMNS", "80")
     assert run_cli(["reproduce", str(out), "--workers", "0", "--out", str(report_path)], monkeypatch) == 0
     printed = capsys.readouterr().out
-    assert "3 of 3 cell metrics inside" in printed and "(re-run on the same machine and library versions)" in " ".join(
-        printed.split()
-    )
-    assert json.loads(report_path.read_text())["identical"] and json.loads(report_path.read_text())["cpu_id_compared"]
+    summary = " ".join(printed.split())  # rich wraps the summary line at 80 columns
+    assert "3 of 3 cell metrics inside" in summary and "(re-run on the same machine and library versions)" in summary
+    written = json.loads(report_path.read_text())
+    assert written["identical"] and written["same_machine"] and written["cpu_id_compared"]
     assert max(len(line) for line in printed.splitlines()) <= 80 and "Welch p" in printed
     write(tmp_path / "flat.pt", FlatPolicy(scale=0.5))  # the file the results name is not that policy any more
     assert run_cli(["reproduce", str(out)], monkeypatch) == 2

@@ -15,16 +15,15 @@ stepping\t: 0
 flags\t\t: fpu sse2 avx2 fma
 
 processor\t: 1
-vendor_id\t: AuthenticAMD
-cpu family\t: 25
+model name\t: the second processor's block, not read
 """
-ZEN3 = ZEN2.replace(": 23\nmodel\t\t: 49", ": 25\nmodel\t\t: 1").replace("avx2 fma", "avx2 fma avx512f")
+ZEN3 = ZEN2.replace(": 23\nmodel\t\t: 49", ": 25\nmodel\t\t: 1")  # Milan: the same name and flags
 
 
 def test_two_generations_of_one_name_get_different_cpu_ids() -> None:
     zen2, zen3 = parse_cpuinfo(ZEN2), parse_cpuinfo(ZEN3)
     assert zen2 == {"cpu": "AMD EPYC", "isa": ["avx2", "fma"], "cpu_id": "AuthenticAMD family 23 model 49 stepping 0"}
-    assert zen3["cpu"] == zen2["cpu"] and zen3["cpu_id"] == "AuthenticAMD family 25 model 1 stepping 0"
+    assert {**zen3, "cpu_id": zen2["cpu_id"]} == zen2 and zen3["cpu_id"] == "AuthenticAMD family 25 model 1 stepping 0"
     graviton = "processor\t: 0\nFeatures\t: fp asimd\nCPU implementer\t: 0x41\nCPU part\t: 0xd0c\nCPU variant\t: 0x3\n"
     assert parse_cpuinfo(graviton, "aarch64")["cpu_id"] == "implementer 0x41 part 0xd0c variant 0x3"
     assert parse_cpuinfo("", "x86_64") == {"cpu": "x86_64", "isa": [], "cpu_id": None}  # no /proc/cpuinfo
