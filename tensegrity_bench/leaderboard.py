@@ -41,7 +41,7 @@ from tensegrity_bench.envs.tasks import task_tag
 from tensegrity_bench.evaluation.results import CellResult, Results, ResultsError, Summary, read_results
 from tensegrity_bench.evaluation.suites import Suite, get_suite, suite_of
 from tensegrity_bench.evaluation.trajectory import TRAJECTORIES
-from tensegrity_bench.provenance import sha256_of
+from tensegrity_bench.provenance import cpu_label, sha256_of
 
 COLUMNS = (
     "submission",
@@ -260,7 +260,7 @@ def provenance_columns(results: Results) -> dict[str, str]:
     machine = made.get("machine") or {}
     packages = made.get("packages") or {}
     return {
-        "cpu": str(machine.get("cpu") or "unknown") + (f" ({machine['cpu_id']})" if machine.get("cpu_id") else ""),
+        "cpu": cpu_label(machine),
         "isa": " ".join(machine.get("isa") or []) or "unknown",
         "os": str(made.get("os") or "unknown"),
         "python": str(made.get("python") or "unknown"),

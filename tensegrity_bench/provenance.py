@@ -34,6 +34,12 @@ def machine() -> dict[str, object]:
     return {"cpu": parsed["cpu"], "cores": os.cpu_count(), "isa": parsed["isa"], "cpu_id": parsed["cpu_id"]}
 
 
+def cpu_label(machine_record: dict[str, object]) -> str:
+    """A record's CPU name with its id in brackets where it has one ("unknown" where it names none)."""
+    name = str(machine_record.get("cpu") or "unknown")
+    return f"{name} ({machine_record['cpu_id']})" if machine_record.get("cpu_id") else name
+
+
 def parse_cpuinfo(text: str, default_model: str = "") -> dict[str, object]:
     """``cpu``, ``isa`` and ``cpu_id`` of the first processor that /proc/cpuinfo's ``text`` lists."""
     fields: dict[str, str] = {}

@@ -13,6 +13,7 @@ from rich.table import Table
 from tensegrity_bench.bench.env_overhead import EnvOverhead, measure
 from tensegrity_bench.cli.errors import UserError
 from tensegrity_bench.envs import ENV_IDS
+from tensegrity_bench.provenance import cpu_label
 
 
 def bench_env(
@@ -168,8 +169,7 @@ def bench(
         table.add_row(*row)
     Console().print(table)
     info = result["machine"]
-    cpu = f"{info['cpu']} ({info['cpu_id']})" if info.get("cpu_id") else info["cpu"]
-    typer.echo(f"machine: {cpu}, {info['cores']} logical cores, {' '.join(info['isa']) or 'no AVX2'}")
+    typer.echo(f"machine: {cpu_label(info)}, {info['cores']} logical cores, {' '.join(info['isa']) or 'no AVX2'}")
 
 
 def bench_eval(
