@@ -39,14 +39,15 @@ def _save(fig: Any, out: Path) -> Path:
     return out
 
 
-def _curve(run: Path) -> tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarray]:
+def _curve(run: Path, smooth: int = SMOOTH) -> tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarray]:
+    """A run's config and its (steps, wall-clock, return) curve, the return a trailing ``smooth``-episode mean."""
     import pandas as pd
 
     config = json.loads((run / "config.json").read_text())
     episodes = pd.read_csv(run / "curve.csv").dropna(subset=["episodic_return"])  # eval rows have no return
     r, s, w = (episodes[c].to_numpy() for c in ("episodic_return", "step", "wall_time_s"))
-    if len(r) >= SMOOTH:  # trailing moving average, plotted at the episode that completes it
-        r, s, w = np.convolve(r, np.ones(SMOOTH) / SMOOTH, mode="valid"), s[SMOOTH - 1 :], w[SMOOTH - 1 :]
+    if len(r) >= smooth:  # trailing moving average, plotted at the episode that completes it
+        r, s, w = np.convolve(r, np.ones(smooth) / smooth, mode="valid"), s[smooth - 1 :], w[smooth - 1 :]
     return config, s, w, r
 
 
@@ -83,8 +84,11 @@ def seed_band(curves: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], point
     }
 
 
-def learning_curves(runs: Sequence[Path], out: Path) -> Path:
+def learning_curves(runs: Sequence[Path], out: Path, smooth: int = SMOOTH) -> Path:
     """Paper Fig. 4: episodic return against env steps and against wall-clock.
+
+    Each run's return is a trailing mean over ``smooth`` episodes (a run with fewer: its raw returns);
+    a longer window keeps runs of thousands of episodes readable beside each other.
 
     Runs are seeds of one line when they share algo, task, task version, task keywords and budget;
     a line is their mean with the min-max band over seeds (a single run: its own line). Lines of one
@@ -93,7 +97,9 @@ def learning_curves(runs: Sequence[Path], out: Path) -> Path:
     """
     groups: dict[tuple[str, str], list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
     seeds: dict[tuple[str, str], dict[int, Path]] = {}
-    configs = {run: _curve(run) for run in runs}
+    if smooth < 1:
+        raise ValueError(f"smooth must be at least 1 episode, got {smooth}")
+    configs = {run: _curve(run, smooth) for run in runs}
     kinds: dict[tuple[str, str], set[tuple[Any, ...]]] = {}
     for config, *_ in configs.values():
         kinds.setdefault((config["task"], _algo(config)), set()).add(_run_kind(config))
@@ -126,7 +132,7 @@ def learning_curves(runs: Sequence[Path], out: Path) -> Path:
             ax.plot(x, band["mean"], color=color, label=name)
             ax.fill_between(x, band["low"], band["high"], color=color, alpha=0.2, linewidth=0)
     for row, task in enumerate(tasks):
-        axes[row, 0].set(xlabel="env steps", ylabel=f"{task} return ({SMOOTH}-episode mean)")
+        axes[row, 0].set(xlabel="env steps", ylabel=f"{task} return ({smooth}-episode mean)")
         axes[row, 1].set(xlabel="wall-clock [min]")
         axes[row, 0].legend(fontsize=8)
     return _save(fig, out)

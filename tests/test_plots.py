@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 import shutil
 from pathlib import Path
@@ -9,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tensegrity_bench.cli.plot import curves
 from tensegrity_bench.evaluation.results import CellResult, PolicyRecord, Results, Summary
-from tensegrity_bench.plots import REFERENCE_COLORS, palette, seed_band, seed_summary
+from tensegrity_bench.plots import REFERENCE_COLORS, SMOOTH, _curve, palette, seed_band, seed_summary
 
 from .test_cli import run_cli
 from .test_eval import EdgePolicy, write
@@ -23,6 +25,24 @@ def _png(path: Path) -> bool:
     return path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_smoothing_window(tmp_path: Path) -> None:
+    """A curve is the trailing mean over ``smooth`` episodes, at the step of the episode that completes it."""
+    (tmp_path / "config.json").write_text(json.dumps({"algo": "m-sac", "task": "tracking", "seed": 0, "steps": 100}))
+    rows = [f"{5 * k},{0.5 * k},{k},5,,,,," for k in range(1, 21)]
+    eval_row = "50,25.0,,,3.0,,,,"  # evaluation rows have no episodic return: left out
+    header = "step,wall_time_s,episodic_return,episode_length,eval_return,sps,loss_q,loss_pi,alpha"
+    (tmp_path / "curve.csv").write_text("\n".join([header, *rows[:9], eval_row, *rows[9:]]) + "\n")
+    _, steps, wall, ret = _curve(tmp_path, smooth=5)
+    np.testing.assert_allclose(ret, np.arange(3, 19))  # mean of k-4 ... k
+    np.testing.assert_allclose(steps, 5 * np.arange(5, 21))
+    np.testing.assert_allclose(wall, 0.5 * np.arange(5, 21))
+    _, _, _, raw = _curve(tmp_path, smooth=1)
+    np.testing.assert_allclose(raw, np.arange(1, 21))
+    _, _, _, few = _curve(tmp_path, smooth=50)  # fewer episodes than the window: the raw returns
+    np.testing.assert_allclose(few, np.arange(1, 21))
+    assert inspect.signature(curves).parameters["smooth"].default == SMOOTH  # the CLI's default is the library's
+
+
 def test_every_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
     run = tmp_path / "run"
     assert (
@@ -30,6 +50,9 @@ def test_every_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -
     )
     assert run_cli(["plot", "curves", str(run), "--out", str(tmp_path / "c.png")], monkeypatch) == 0
     assert _png(tmp_path / "c.png")
+    capsys.readouterr()
+    assert run_cli(["plot", "curves", str(run), "--smooth", "0", "--out", str(tmp_path / "bad.png")], monkeypatch) == 2
+    assert "--smooth must be a whole number of episodes >= 1, got 0" in capsys.readouterr().err
     seed1 = tmp_path / "seed1"  # a second seed of the same algo: drawn as a mean with a band
     shutil.copytree(run, seed1)
     config = json.loads((seed1 / "config.json").read_text())

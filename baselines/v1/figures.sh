@@ -32,12 +32,14 @@ plot grid_nominal_s0.png nominal results/v1/nominal-{g-sac-2,m-sac,td3,ppo}-3bar
 # shellcheck disable=SC2046  # word-split on purpose: one results file per landed run
 plot grid_nominal_seeds.png nominal $(landed results/nominal-{tracking,turn-ccw,turn-cw}-only-{g-sac-2,m-sac,td3,ppo}-*-3bar-s[0-9]-300k-at-300k.json)
 # Five times the budget (1.5M steps, seed 0): each landed 1.5M run's curve beside every landed 300k
-# seed of G-SAC-2 and M-SAC on its primitive.
+# seed of G-SAC-2 and M-SAC on its primitive, as 25-episode means (a 1.5M run has 1,500-3,000
+# episodes, and two 10-episode curves of that length hide each other; 25 keeps most of a 300k
+# turning run's ~200 episodes).
 for task in tracking turn-ccw turn-cw; do
   long=$(landed $runs/{g-sac-2,m-sac}-$task-3bar-s0-1500k)
   if [ -n "$long" ]; then
     # shellcheck disable=SC2046,SC2086  # word-split on purpose: one run directory per landed run
-    plot "grid_budget_${task//-/_}.png" curves $long $(landed $runs/{g-sac-2,m-sac}-$task-3bar-s[0-9]-300k)
+    plot "grid_budget_${task//-/_}.png" curves --smooth=25 $long $(landed $runs/{g-sac-2,m-sac}-$task-3bar-s[0-9]-300k)
   else
     echo "not yet:   $FIGURES/grid_budget_${task//-/_}.png (no 1.5M run of $task has landed)"
   fi

@@ -49,17 +49,20 @@ def _results(path: Path, suite: str | None = None) -> Results:
 def curves(
     runs: Annotated[list[Path], typer.Argument(help="Run directories (from `tbench train`).")],
     out: Annotated[Path, typer.Option(help="PNG to write.")] = FIGURES / "learning_curves.png",
+    smooth: Annotated[int, typer.Option(help="Episodes in each run's trailing mean of the return.")] = 10,
     overwrite: Overwrite = False,
 ) -> None:
     """Learning curves against env steps and wall-clock (paper Fig. 4)."""
     from tensegrity_bench.plots import learning_curves
 
+    if smooth < 1:
+        raise UserError(f"--smooth must be a whole number of episodes >= 1, got {smooth}")
     for run in runs:
         if not (run / "config.json").is_file() or not (run / "curve.csv").is_file():
             raise UserError(f"{run} is not a run directory (needs config.json and curve.csv)")
     _writable(out, overwrite)
     try:
-        typer.echo(f"wrote {learning_curves(runs, out)}")
+        typer.echo(f"wrote {learning_curves(runs, out, smooth)}")
     except ValueError as err:  # a run with no episode yet, or seeds whose curves do not overlap
         raise UserError(f"cannot draw the learning curves: {err}") from None
 
