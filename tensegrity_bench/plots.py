@@ -17,6 +17,7 @@ from tensegrity_bench.evaluation.results import CellResult, Results, Summary
 from tensegrity_bench.evaluation.suites import PRIMITIVES
 
 SMOOTH = 10  # episodes in the moving average of a learning curve
+LINE_STYLES = ("-", "--", ":", "-.")  # an algo's lines of other budgets or task keywords, in one figure
 # One colour per reference algo in every figure; any other label takes C6, C7, ... in order of appearance.
 REFERENCE_COLORS = {"g-sac-2": "C0", "m-sac": "C1", "td3": "C2", "ppo": "C3", "g-sac-1": "C4", "g-sac-3": "C5"}
 
@@ -62,6 +63,22 @@ def _run_kind(config: dict[str, Any]) -> tuple[int, str, int]:
     return int(config.get("version", 0)), kwargs, int(config["steps"])
 
 
+def line_looks(lines: Sequence[tuple[str, str, str]]) -> dict[tuple[str, str], dict[str, str]]:
+    """(task, label, algo) of each line of a figure, in drawing order -> its matplotlib colour and line style.
+
+    The colour is the algo's (:func:`palette`); an algo's lines on one task take :data:`LINE_STYLES`
+    in turn, so a 1.5M run and the same algo's 300k seeds read as one algo at two budgets.
+    """
+    colors = palette(algo for _, _, algo in lines)
+    looks: dict[tuple[str, str], dict[str, str]] = {}
+    taken: dict[tuple[str, str], int] = {}
+    for task, label, algo in lines:
+        k = taken.get((task, algo), 0)
+        taken[(task, algo)] = k + 1
+        looks[(task, label)] = {"color": colors[algo], "linestyle": LINE_STYLES[k % len(LINE_STYLES)]}
+    return looks
+
+
 def seed_band(curves: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], points: int = 200) -> dict[str, np.ndarray]:
     """Mean and min-max band over seeds of (steps, wall, return) curves, on the steps all of them cover.
 
@@ -92,11 +109,13 @@ def learning_curves(runs: Sequence[Path], out: Path, smooth: int = SMOOTH) -> Pa
 
     Runs are seeds of one line when they share algo, task, task version, task keywords and budget;
     a line is their mean with the min-max band over seeds (a single run: its own line). Lines of one
-    algo that differ in budget or keywords say so in their label; two runs of one seed in a line are
-    refused.
+    algo that differ in budget or keywords say so in their label and share the algo's colour, told
+    apart by line style (solid, dashed, dotted, ... in the order the runs come); two runs of one seed
+    in a line are refused.
     """
     groups: dict[tuple[str, str], list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
     seeds: dict[tuple[str, str], dict[int, Path]] = {}
+    algos: dict[str, str] = {}  # line label -> its algo
     if smooth < 1:
         raise ValueError(f"smooth must be at least 1 episode, got {smooth}")
     configs = {run: _curve(run, smooth) for run in runs}
@@ -114,23 +133,24 @@ def learning_curves(runs: Sequence[Path], out: Path, smooth: int = SMOOTH) -> Pa
         if earlier != run:
             raise ValueError(f"{earlier} and {run} are both seed {config['seed']} of {label} on {config['task']}")
         groups.setdefault((config["task"], label), []).append((steps, wall, ret))
+        algos[label] = algo
     tasks = sorted({task for task, _ in groups})
     fig = Figure(figsize=(9, 3 * len(tasks)))
     axes = fig.subplots(len(tasks), 2, squeeze=False)
-    colors = palette(label for _, label in groups)
+    looks = line_looks([(task, label, algos[label]) for task, label in groups])
     for (task, label), curves in groups.items():
-        color = colors[label]
+        look = looks[(task, label)]
         row = tasks.index(task)
         if len(curves) == 1:
             steps, wall, ret = curves[0]
-            axes[row, 0].plot(steps, ret, color=color, label=label, alpha=0.8)
-            axes[row, 1].plot(wall / 60, ret, color=color, label=label, alpha=0.8)
+            axes[row, 0].plot(steps, ret, label=label, alpha=0.8, **look)
+            axes[row, 1].plot(wall / 60, ret, label=label, alpha=0.8, **look)
             continue
         band = seed_band(curves)
         name = f"{label} ({len(curves)} seeds)"
         for ax, x in ((axes[row, 0], band["steps"]), (axes[row, 1], band["wall"] / 60)):
-            ax.plot(x, band["mean"], color=color, label=name)
-            ax.fill_between(x, band["low"], band["high"], color=color, alpha=0.2, linewidth=0)
+            ax.plot(x, band["mean"], label=name, **look)
+            ax.fill_between(x, band["low"], band["high"], color=look["color"], alpha=0.2, linewidth=0)
     for row, task in enumerate(tasks):
         axes[row, 0].set(xlabel="env steps", ylabel=f"{task} return ({smooth}-episode mean)")
         axes[row, 1].set(xlabel="wall-clock [min]")

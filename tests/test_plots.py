@@ -12,7 +12,7 @@ import pytest
 
 from tensegrity_bench.cli.plot import curves
 from tensegrity_bench.evaluation.results import CellResult, PolicyRecord, Results, Summary
-from tensegrity_bench.plots import REFERENCE_COLORS, SMOOTH, _curve, palette, seed_band, seed_summary
+from tensegrity_bench.plots import REFERENCE_COLORS, SMOOTH, _curve, line_looks, palette, seed_band, seed_summary
 
 from .test_cli import run_cli
 from .test_eval import EdgePolicy, write
@@ -23,6 +23,24 @@ NOMINAL = ROOT / "baselines" / "v0" / "policies" / "nominal-commands.pt"
 
 def _png(path: Path) -> bool:
     return path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_one_algo_keeps_its_colour_across_budgets() -> None:
+    """Lines of one algo at two budgets share its colour and differ in style; other tasks start afresh."""
+    looks = line_looks(
+        [
+            ("tracking", "g-sac-2 v1 1500k", "g-sac-2"),
+            ("tracking", "m-sac v1 1500k", "m-sac"),
+            ("tracking", "g-sac-2 v1 300k", "g-sac-2"),
+            ("turn-cw", "g-sac-2", "g-sac-2"),
+            ("tracking", "my-algo", "my-algo"),
+        ]
+    )
+    assert looks[("tracking", "g-sac-2 v1 1500k")] == {"color": REFERENCE_COLORS["g-sac-2"], "linestyle": "-"}
+    assert looks[("tracking", "g-sac-2 v1 300k")] == {"color": REFERENCE_COLORS["g-sac-2"], "linestyle": "--"}
+    assert looks[("tracking", "m-sac v1 1500k")] == {"color": REFERENCE_COLORS["m-sac"], "linestyle": "-"}
+    assert looks[("turn-cw", "g-sac-2")]["linestyle"] == "-"
+    assert looks[("tracking", "my-algo")]["color"] not in REFERENCE_COLORS.values()
 
 
 def test_smoothing_window(tmp_path: Path) -> None:
