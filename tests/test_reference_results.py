@@ -23,9 +23,11 @@ RESULTS = sorted((ROOT / "results" / "v0").glob("*.json")) + sorted(
 
 def _script(*args: str, tbench: str = "false") -> subprocess.CompletedProcess[str]:
     """Run a baselines/ script with ``tbench`` replaced by a command: by default one that fails if
-    called, so nothing may be left to evaluate."""
+    called, so nothing may be left to evaluate. The scripts start a Python per results file they
+    check: ~10 s for snapshot_results.sh on 58 runs on a 2-core Zen 2 beside two training lanes,
+    over 60 s when the test run itself is niced below them, hence the generous timeout."""
     env = {**os.environ, "TBENCH": tbench}
-    return subprocess.run(["bash", *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+    return subprocess.run(["bash", *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
 
 
 @pytest.mark.parametrize(
