@@ -34,3 +34,23 @@ def test_eval_bound_replays_model_edits_of_perturbations() -> None:
     (episode,) = episodes
     assert len({s.tobytes() for s in episode.stiffness}) > 1  # the stiffness moved during the episode
     assert eval_throughput._replay(episodes)[1]
+
+
+def test_numpy_replay_runs_the_update_s_own_products() -> None:
+    """Each recorded product of a G-SAC-2 update, run through numpy's BLAS, gives torch's result."""
+    import numpy as np
+
+    from tensegrity_bench.baselines.sac import SACAgent, SACConfig
+    from tensegrity_bench.bench import training
+
+    env = gym.make(training.ENV_ID, bars=3)
+    agent = SACAgent(SACConfig(algo="g-sac", hidden=16), env)
+    buffer = training._random_transitions(env)
+    with training._RecordMatmuls() as record:
+        agent.update(buffer.sample(32, np.random.default_rng(0)))
+    names = {func.overloadpacket.__name__ for func, _, _ in record.calls}
+    assert names == training.MATMULS  # mm, addmm, bmm, baddbmm all occur, so each branch is checked
+    for func, args, kwargs in record.calls:
+        expected = func(*args, **kwargs).detach().numpy()
+        np.testing.assert_allclose(training._numpy_product(func, args)(), expected, rtol=1e-4, atol=1e-5)
+    assert all(training._blas_names().values())

@@ -186,7 +186,7 @@ def test_bench_prints_every_figure(monkeypatch: pytest.MonkeyPatch, capsys) -> N
     out = json.loads(capsys.readouterr().out)
     keys = ("gsac2_steps_per_s", "gsac2_unfused_steps_per_s", "gsac2_naive_steps_per_s", "msac_steps_per_s")
     keys += ("msac_hand_update_ms", "msac_autograd_update_ms", "gsac2_hand_update_ms", "gsac2_autograd_update_ms")
-    keys += ("gsac2_matmul_floor_bf16_ms", "gsac2_matmul_in_update_ms")
+    keys += ("gsac2_matmul_floor_bf16_ms", "gsac2_matmul_in_update_ms", "gsac2_matmul_floor_numpy_ms")
     ratios = ("gsac2_vs_sb3_sac", "msac_vs_sb3_sac", "gsac2_vs_unfused", "gsac2_update_vs_floor")
     ratios += ("msac_vs_autograd", "gsac2_vs_autograd", "gsac2_floor_fp32_vs_bf16", "gsac2_matmul_in_update_vs_floor")
     assert all(out[k] > 0 for k in (*keys, *ratios, "sb3_sac_steps_per_s", "inference_p50_us", "inference_onnx_p50_us"))
@@ -196,6 +196,11 @@ def test_bench_prints_every_figure(monkeypatch: pytest.MonkeyPatch, capsys) -> N
     at_floor = 1e3 / (out["env_step_ms"] + out["gsac2_matmul_floor_ms"]) / out["sb3_sac_steps_per_s"]
     assert out["gsac2_vs_sb3_sac_at_floor"] == pytest.approx(at_floor)
     assert out["gsac2_vs_sb3_sac_at_floor_bf16"] > 0
+    at_floor = 1e3 / (out["env_step_ms"] + out["gsac2_matmul_floor_numpy_ms"]) / out["sb3_sac_steps_per_s"]
+    assert out["gsac2_vs_sb3_sac_at_floor_numpy"] == pytest.approx(at_floor)
+    floor_ratio = out["gsac2_matmul_floor_ms"] / out["gsac2_matmul_floor_numpy_ms"]
+    assert out["gsac2_floor_torch_vs_numpy"] == pytest.approx(floor_ratio)
+    assert out["torch_blas"] and out["numpy_blas"]
     monkeypatch.setattr(training, "measure", lambda *args: out)  # the table shows the same figures
     assert run_cli(["bench"], monkeypatch) == 0
     table = capsys.readouterr().out

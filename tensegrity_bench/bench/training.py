@@ -23,17 +23,25 @@ timed inside the G-SAC-2 loop: ``step`` and any ``reset``) plus its update's pro
 can be on this machine with everything else (inference, replay, the rest of the update) free. It
 takes SB3's rate from the interleaved loops and the floor from the replay after them, so drift
 between those two phases of the run moves it.
+
+That floor is torch's BLAS's (MKL in the CPU wheel). The same products replayed through numpy's
+BLAS (OpenBLAS in numpy's wheels), limited to the same threads, give ``gsac2_matmul_floor_numpy_ms``
+and ``gsac2_vs_sb3_sac_at_floor_numpy``: whether a floor that rules a goal out is this machine's or
+this BLAS's.
 """
 
 from __future__ import annotations
 
+import re
 import time
+from collections.abc import Callable
 from statistics import median
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
+from threadpoolctl import threadpool_limits
 from torch.utils._python_dispatch import TorchDispatchMode
 
 from tensegrity_bench.baselines.replay import ReplayBuffer
@@ -160,6 +168,34 @@ def _matmul_flop(func: Any, args: tuple[Any, ...]) -> float:
     return 2.0 * batch * a.shape[-2] * a.shape[-1] * b.shape[-1]
 
 
+def _numpy_product(func: Any, args: tuple[Any, ...]) -> Callable[[], np.ndarray]:
+    """A recorded product as numpy's BLAS runs it: ``np.matmul`` of the same operands (the same
+    memory, shapes and strides) into a preallocated output, plus addmm's and baddbmm's added term."""
+    name = func.overloadpacket.__name__
+    operands = args[:2] if name in ("mm", "bmm") else args[1:3]
+    a, b = (t.detach().numpy() for t in operands)
+    added = None if name in ("mm", "bmm") else args[0].detach().numpy()
+    out = np.empty((*a.shape[:-1], b.shape[-1]), dtype=a.dtype)
+
+    def run() -> np.ndarray:
+        np.matmul(a, b, out=out)
+        if added is not None:
+            np.add(out, added, out=out)
+        return out
+
+    return run
+
+
+def _blas_names() -> dict[str, str]:
+    """The BLAS libraries torch's and numpy's matrix products run on ("mkl", "scipy-openblas 0.3.31" ...)."""
+    torch_blas = re.search(r"BLAS_INFO=(\w+)", torch.__config__.show())
+    numpy_blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]  # type: ignore[index]
+    return {
+        "torch_blas": torch_blas.group(1) if torch_blas else "unknown",
+        "numpy_blas": f"{numpy_blas.get('name', 'unknown')} {numpy_blas.get('version', '')}".strip(),
+    }
+
+
 def _random_transitions(env: gym.Env) -> ReplayBuffer:
     """A buffer of WARMUP_STEPS transitions under uniform random actions: the timed updates' batches."""
     buffer = ReplayBuffer.for_env(WARMUP_STEPS, env)
@@ -172,7 +208,7 @@ def _random_transitions(env: gym.Env) -> ReplayBuffer:
     return buffer
 
 
-def _update_floor(steps: int) -> dict[str, float]:
+def _update_floor(steps: int, threads: int) -> dict[str, Any]:
     """One G-SAC-2 update's measured time against the time of its own matrix products alone."""
     env = gym.make(ENV_ID, bars=3)
     agent = SACAgent(SACConfig(algo="g-sac"), env)
@@ -198,6 +234,8 @@ def _update_floor(steps: int) -> dict[str, float]:
     # what bf16 matmuls would buy (the update does not use them: they change the numerics)
     bf16 = [(func, tuple(_bf16(a) for a in args), kwargs) for func, args, kwargs in record.calls]
     floor_bf16 = _replay(bf16, samples)
+    with threadpool_limits(limits=threads, user_api="blas"):
+        floor_numpy = _replay([(_numpy_product(func, args), (), {}) for func, args, _ in record.calls], samples)
     return {
         "gsac2_update_ms": 1e3 * update,
         "gsac2_update_matmuls": len(record.calls),
@@ -209,6 +247,9 @@ def _update_floor(steps: int) -> dict[str, float]:
         "gsac2_update_vs_floor": update / floor,
         "gsac2_matmul_floor_bf16_ms": 1e3 * floor_bf16,
         "gsac2_floor_fp32_vs_bf16": floor / floor_bf16,
+        "gsac2_matmul_floor_numpy_ms": 1e3 * floor_numpy,
+        "gsac2_floor_torch_vs_numpy": floor / floor_numpy,
+        **_blas_names(),
     }
 
 
@@ -329,7 +370,7 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
     out: dict[str, Any] = {f"{name}_steps_per_s": rate for name, rate in _interleaved(sides, steps).items()}
     out["env_step_ms"] = 1e3 * sides["gsac2"].env_seconds / steps
     del sides
-    out.update(_update_floor(steps))
+    out.update(_update_floor(steps, threads))
     out.update(_vs_autograd("g-sac", "gsac2", max(20, steps // 5), device))
     out.update(_vs_autograd("m-sac", "msac", steps, device))
     torch.set_num_threads(1)
@@ -340,8 +381,8 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
     out["gsac2_vs_sb3_sac"] = out["gsac2_steps_per_s"] / out["sb3_sac_steps_per_s"]
     out["msac_vs_sb3_sac"] = out["msac_steps_per_s"] / out["sb3_sac_steps_per_s"]
     # the most gsac2_vs_sb3_sac can be here with the update's matmuls at their floor and all else free
-    for key, floor in (("", "gsac2_matmul_floor_ms"), ("_bf16", "gsac2_matmul_floor_bf16_ms")):
-        at_floor = 1e3 / (out["env_step_ms"] + out[floor])
+    for key in ("", "_bf16", "_numpy"):
+        at_floor = 1e3 / (out["env_step_ms"] + out[f"gsac2_matmul_floor{key}_ms"])
         out[f"gsac2_vs_sb3_sac_at_floor{key}"] = at_floor / out["sb3_sac_steps_per_s"]
     out["steps"], out["threads"], out["device"] = steps, threads, device
     out["machine"] = machine()

@@ -151,6 +151,12 @@ def bench(
             f"{result['gsac2_matmul_floor_bf16_ms']:.2f} ms",
             f"{result['gsac2_floor_fp32_vs_bf16']:.2f}x faster than fp32 (not used)",
         ),
+        (
+            f"  its matmuls on numpy's BLAS ({result['numpy_blas']})",
+            f"{result['gsac2_matmul_floor_numpy_ms']:.2f} ms",
+            f"torch's ({result['torch_blas']}) {result['gsac2_floor_torch_vs_numpy']:.2f}x its time; "
+            f"at most {result['gsac2_vs_sb3_sac_at_floor_numpy']:.2f}x SB3 SAC at it",
+        ),
         ("G-SAC-2 update, hand-written", f"{result['gsac2_hand_update_ms']:.2f} ms", ""),
         ("  autograd's, interleaved", f"{result['gsac2_autograd_update_ms']:.2f} ms", "same bits"),
         ("  ratio autograd / hand-written", f"{result['gsac2_vs_autograd']:.2f}x", ""),
