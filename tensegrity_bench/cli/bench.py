@@ -87,7 +87,7 @@ def bench_env(
 
 def bench(
     steps: Annotated[int, typer.Option(help="Timed env steps per side (after a 300-step warm-up).")] = 500,
-    threads: Annotated[int, typer.Option(help="Torch threads.")] = 2,
+    threads: Annotated[int, typer.Option(help="Torch threads (and numpy's BLAS threads in its floor).")] = 2,
     device: Annotated[
         str, typer.Option(help="Where the training sides run: cpu or cuda[:N] (floor and inference: the CPU).")
     ] = "cpu",
@@ -96,9 +96,9 @@ def bench(
     """Training steps/s of G-SAC-2 (fast vs naive actor) and M-SAC vs SB3 SAC, side by side in this run.
 
     Also one G-SAC-2 update against its matmul floor (the update's own matrix products replayed
-    alone at their shapes), the policy file's single-observation inference p50 against its own
-    products alone, both on the CPU, and the G-SAC-2 and M-SAC updates against their autograd
-    reference (the same bits).
+    alone at their shapes, on torch's BLAS and on numpy's), the policy file's single-observation
+    inference p50 against its own products alone, both on the CPU, and the G-SAC-2 and M-SAC updates
+    against their autograd reference (the same bits).
     """
     from tensegrity_bench.baselines.device import check_device
     from tensegrity_bench.bench.training import measure
