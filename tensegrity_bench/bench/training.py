@@ -189,7 +189,8 @@ def _numpy_product(func: Any, args: tuple[Any, ...]) -> Callable[[], np.ndarray]
 def _blas_names() -> dict[str, str]:
     """The BLAS libraries torch's and numpy's matrix products run on ("mkl", "scipy-openblas 0.3.31" ...)."""
     torch_blas = re.search(r"BLAS_INFO=(\w+)", torch.__config__.show())
-    numpy_blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]  # type: ignore[index]
+    config: Any = np.show_config(mode="dicts")  # numpy >= 1.26: the build configuration as a dict
+    numpy_blas = config.get("Build Dependencies", {}).get("blas", {})
     return {
         "torch_blas": torch_blas.group(1) if torch_blas else "unknown",
         "numpy_blas": f"{numpy_blas.get('name', 'unknown')} {numpy_blas.get('version', '')}".strip(),
