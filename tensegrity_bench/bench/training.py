@@ -161,9 +161,15 @@ class _RecordMatmuls(TorchDispatchMode):
         return out
 
 
+def _operands(func: Any, args: tuple[Any, ...]) -> tuple[Any, Any, Any]:
+    """A recorded product's (added term or None, left factor, right factor): addmm and baddbmm lead with the term."""
+    if func.overloadpacket.__name__ in ("mm", "bmm"):
+        return None, args[0], args[1]
+    return args[0], args[1], args[2]
+
+
 def _matmul_flop(func: Any, args: tuple[Any, ...]) -> float:
-    name = func.overloadpacket.__name__
-    a, b = (args[0], args[1]) if name in ("mm", "bmm") else (args[1], args[2])
+    _, a, b = _operands(func, args)
     batch = a.shape[0] if a.dim() == 3 else 1
     return 2.0 * batch * a.shape[-2] * a.shape[-1] * b.shape[-1]
 
@@ -171,10 +177,9 @@ def _matmul_flop(func: Any, args: tuple[Any, ...]) -> float:
 def _numpy_product(func: Any, args: tuple[Any, ...]) -> Callable[[], np.ndarray]:
     """A recorded product as numpy's BLAS runs it: ``np.matmul`` of the same operands (the same
     memory, shapes and strides) into a preallocated output, plus addmm's and baddbmm's added term."""
-    name = func.overloadpacket.__name__
-    operands = args[:2] if name in ("mm", "bmm") else args[1:3]
-    a, b = (t.detach().numpy() for t in operands)
-    added = None if name in ("mm", "bmm") else args[0].detach().numpy()
+    term, left, right = _operands(func, args)
+    a, b = left.detach().numpy(), right.detach().numpy()
+    added = None if term is None else term.detach().numpy()
     out = np.empty((*a.shape[:-1], b.shape[-1]), dtype=a.dtype)
 
     def run() -> np.ndarray:
