@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -144,6 +145,39 @@ def test_seed_stats_compares_g_sac_2_and_m_sac_on_every_primitive_of_the_committ
         (t, at) for t in ("tracking", "turn-ccw", "turn-cw") for at in (100, 200, 300)
     }
     assert all(len(c.a) == 5 and len(c.b) == 5 for c in found)
+
+
+@pytest.mark.parametrize(
+    ("heading", "line"),
+    [  # results/README.md, "Five times the budget": the 1.5M runs on two evaluation seeds' starts
+        ("tracking, G-SAC-2 seed 0:", "   1500k 0.391 [0.355, 0.427]; since 300k -0.159 [-0.209, -0.108]"),
+        ("tracking, M-SAC seed 0:", "   1500k 0.413 [0.384, 0.443]; since 300k -0.005 [-0.052, +0.041]"),
+        ("tracking, G-SAC-2 seed 0 - M-SAC seed 0", "    300k +0.132 [+0.080, +0.183]"),
+        ("tracking, G-SAC-2 seed 0 - M-SAC seed 0", "   1500k -0.022 [-0.066, +0.022]"),
+        ("turn-ccw, M-SAC seed 0:", "   1500k 2.451 [2.169, 2.735]; since 300k +0.641 [+0.245, +1.052]"),
+        ("turn-cw, M-SAC seed 0:", "   1500k 0.790 [0.706, 0.874]; since 300k +0.246 [+0.162, +0.337]"),
+    ],
+)
+def test_the_budget_figures_on_the_results_page(heading: str, line: str) -> None:
+    """The pooled 1.5M-run figures results/README.md states (copied above with ASCII minus signs, rounded there) are
+    budget_stats.py's, each under its run's heading, from the committed results of both evaluation seeds."""
+    stats = _v1_script("budget_stats")
+    report = stats.report(stats.runs(ROOT / "results"), "g-sac-2", "m-sac").replace("\u2212", "-").splitlines()
+    at = next(i for i, text in enumerate(report) if text.startswith(heading))
+    assert "same starts" in report[at] or "(evaluation seeds 0, 1)" in report[at], report[at]
+    assert line in report[at + 1 : at + 6], "\n".join(report[at : at + 6])
+
+
+def test_budget_stats_pairs_only_the_same_starts_and_names_a_bad_file(tmp_path: Path) -> None:
+    stats = _v1_script("budget_stats")
+    a = {("tracking/3bar/none/offset0", 0, (1, 2, 3)): np.array([0.5, 0.6, 0.7])}
+    b = {("tracking/3bar/none/offset0", 0, (1, 2, 3)): np.array([0.4, 0.5, 0.6])}
+    other = {("tracking/3bar/none/offset0", 1, (4, 5, 6)): np.array([0.1, 0.2, 0.3])}
+    assert stats.mean_ci(stats.paired(a, b)) == pytest.approx((0.1, 0.1, 0.1))  # a constant change: no spread
+    assert stats.paired(a, other) == {}  # other starts: nothing to pair
+    (tmp_path / "nominal-tracking-only-g-sac-2-tracking-3bar-s0-1500k-at-300k-seed1x.json").write_text("{}")
+    with pytest.raises(SystemExit, match=r"expected nominal-TASK-only-ALGO-TASK-3bar-sSEED-1500k-at-STEPk\[-seedN\]"):
+        stats.runs(tmp_path)
 
 
 @pytest.mark.parametrize(

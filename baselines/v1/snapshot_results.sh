@@ -5,10 +5,17 @@
 # Usage: bash baselines/v1/snapshot_results.sh RUN...   (RUN: a name in baselines/v1/runs/)
 # A results file that exists is kept if it names the committed policy file (one scored early from
 # runs/v1/ while the run trained is scored again); WORKERS=N sets tbench eval's worker processes.
+# SEED=N (default 0, the grid's) plays the cells from base seed N instead, new starts for the same
+# policies, into ...-at-STEPk-seedN.json: whether a difference between snapshots is the policy's or
+# the suite's fixed starts' (budget_stats.py pools the seeds).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 TBENCH=${TBENCH:-.venv/bin/tbench}
 WORKERS=${WORKERS:-0}
+SEED=${SEED:-0}
+[[ $SEED =~ ^[0-9]+$ ]] || { echo "SEED: expected a non-negative integer, got '$SEED'" >&2; exit 2; }
+SEED=$((10#$SEED))  # 01 is 1
+suffix=; [ "$SEED" = 0 ] || suffix=-seed$SEED
 [ $# -ge 1 ] || { echo "usage: $0 RUN..." >&2; exit 2; }
 field() {  # field FILE KEY...: the value at KEY/KEY/... of a JSON file
   .venv/bin/python -c "import functools, json, sys
@@ -22,7 +29,7 @@ for name in "$@"; do
   for policy in "$run"/snapshots/policy-*.pt "$run/policy.pt"; do
     [ -f "$policy" ] || continue
     at=$(basename "$policy" .pt); at=${at#policy-}; [ "$at" = policy ] && at=$steps
-    out=results/nominal-$task-only-$name-at-$((at / 1000))k.json
+    out=results/nominal-$task-only-$name-at-$((at / 1000))k$suffix.json
     again=()
     if [ -f "$out" ]; then
       scored=$(field "$out" policy path)
@@ -32,6 +39,7 @@ for name in "$@"; do
     else
       echo "evaluate:  $out"
     fi
-    "$TBENCH" eval "$policy" --suite nominal --task "$task" --workers "$WORKERS" --out "$out" "${again[@]}"
+    "$TBENCH" eval "$policy" --suite nominal --task "$task" --workers "$WORKERS" --seed "$SEED" --out "$out" \
+      "${again[@]}"
   done
 done
