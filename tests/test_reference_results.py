@@ -156,6 +156,8 @@ def test_seed_stats_compares_g_sac_2_and_m_sac_on_every_primitive_of_the_committ
         ("tracking, G-SAC-2 seed 0 - M-SAC seed 0", "   1500k -0.022 [-0.066, +0.022]"),
         ("turn-ccw, M-SAC seed 0:", "   1500k 2.451 [2.169, 2.735]; since 300k +0.641 [+0.245, +1.052]"),
         ("turn-cw, M-SAC seed 0:", "   1500k 0.790 [0.706, 0.874]; since 300k +0.246 [+0.162, +0.337]"),
+        ("turn-cw, G-SAC-2 seed 0:", "   1500k 0.728 [0.652, 0.804]; since 300k +0.135 [+0.048, +0.230]"),
+        ("turn-cw, G-SAC-2 seed 0 - M-SAC seed 0", "   1500k -0.062 [-0.117, -0.004]"),
     ],
 )
 def test_the_budget_figures_on_the_results_page(heading: str, line: str) -> None:
