@@ -6,6 +6,7 @@ import hashlib
 import importlib.util
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -145,6 +146,28 @@ def test_seed_stats_compares_g_sac_2_and_m_sac_on_every_primitive_of_the_committ
         (t, at) for t in ("tracking", "turn-ccw", "turn-cw") for at in (100, 200, 300)
     }
     assert all(len(c.a) == 5 and len(c.b) == 5 for c in found)
+
+
+def test_budget_stats_reports_a_run_still_training_only_when_asked(tmp_path: Path) -> None:
+    """--partial: a run with only its 300k and 600k snapshots scored is reported on those two, and the
+    paired change matches the full run's; without it the run is left out. A snapshot the budget has not
+    is named."""
+    stats = _v1_script("budget_stats")
+    name = "nominal-turn-cw-only-g-sac-2-turn-cw-3bar-s0-1500k-at-{}k{}.json"
+    for at in (300, 600):
+        for suffix in ("", "-seed1"):
+            shutil.copy(ROOT / "results" / name.format(at, suffix), tmp_path)
+    assert stats.runs(tmp_path) == {}
+    report = stats.report(stats.runs(tmp_path, partial=True), "g-sac-2", "m-sac").replace("\u2212", "-")
+    full = stats.report(stats.runs(ROOT / "results"), "g-sac-2", "m-sac").replace("\u2212", "-").splitlines()
+    at = full.index("turn-cw, G-SAC-2 seed 0: 40 episodes a snapshot (evaluation seeds 0, 1)")
+    assert report.splitlines() == [
+        "turn-cw, G-SAC-2 seed 0: 40 episodes a snapshot (evaluation seeds 0, 1; still training, 2 of 5 snapshots)",
+        *full[at + 1 : at + 3],
+    ]
+    shutil.copy(ROOT / "results" / name.format(300, ""), tmp_path / name.format(450, ""))
+    with pytest.raises(SystemExit, match=r"has snapshots \[300, 450, 600\]k, expected some of"):
+        stats.runs(tmp_path, partial=True)
 
 
 @pytest.mark.parametrize(

@@ -10,7 +10,12 @@ at each snapshot. Intervals are stratified bootstraps over episodes (resampled w
 evaluation seed), so they say how sure the snapshot's score is on the suite's cells, not how another
 training seed would do: each 1.5M run is one training seed.
 
-Usage: .venv/bin/python baselines/v1/budget_stats.py [--a g-sac-2] [--b m-sac] [--results DIR]
+With --partial a run still training is reported too, on the snapshots scored so far (the change is
+then since the first of them): a look at a long run before it lands. Score its snapshots with
+`tbench eval` into a folder of their own, beside copies of the results they are compared with, and
+point --results at it, so that no results file of an unfinished run lands in results/.
+
+Usage: .venv/bin/python baselines/v1/budget_stats.py [--a g-sac-2] [--b m-sac] [--results DIR] [--partial]
 """
 
 from __future__ import annotations
@@ -52,9 +57,10 @@ def episodes(result: dict[str, Any], task: str, eval_seed: int) -> Episodes:
     }
 
 
-def runs(results: Path) -> dict[tuple[str, str, int], dict[int, Episodes]]:
+def runs(results: Path, partial: bool = False) -> dict[tuple[str, str, int], dict[int, Episodes]]:
     """(task, algo, training seed) -> snapshot (thousands of steps) -> the pooled episodes of the
-    evaluation seeds that all of the run's snapshots were scored with."""
+    evaluation seeds that all of the run's snapshots were scored with. Only runs with every snapshot
+    scored, unless ``partial``: then also runs still training, with the snapshots they have."""
     found: dict[tuple[str, str, int], dict[int, dict[int, Path]]] = {}
     for path in sorted(results.glob(f"nominal-*-only-*-{BUDGET}k-at-*k*.json")):
         m = NAME.fullmatch(path.name)
@@ -64,7 +70,11 @@ def runs(results: Path) -> dict[tuple[str, str, int], dict[int, Episodes]]:
         run.setdefault(int(m["at"]), {})[int(m["eval"] or 0)] = path
     pooled = {}
     for (task, algo, seed), snaps in found.items():
-        if set(snaps) != set(SNAPSHOTS):
+        if not set(snaps) <= set(SNAPSHOTS):
+            raise SystemExit(
+                f"{results}: {task} {algo} seed {seed} has snapshots {sorted(snaps)}k, expected some of {SNAPSHOTS}"
+            )
+        if set(snaps) != set(SNAPSHOTS) and not partial:
             continue  # a run still training: its snapshots so far are not all scored
         shared = sorted(set.intersection(*(set(by_seed) for by_seed in snaps.values())))
         pooled[(task, algo, seed)] = {
@@ -73,7 +83,7 @@ def runs(results: Path) -> dict[tuple[str, str, int], dict[int, Episodes]]:
                 for s in shared
                 for key, scores in episodes(json.loads(snaps[at][s].read_text()), task, s).items()
             }
-            for at in SNAPSHOTS
+            for at in sorted(snaps)
         }
     return pooled
 
@@ -106,25 +116,29 @@ def report(found: dict[tuple[str, str, int], dict[int, Episodes]], a: str, b: st
         here = sorted(k for k in found if k[0] == task)
         for key in here:
             snaps = found[key]
-            first = snaps[SNAPSHOTS[0]]
+            start = min(snaps)
+            first = snaps[start]
             seeds = sorted({s for _, s, _ in first})
+            training = (
+                "" if len(snaps) == len(SNAPSHOTS) else f"; still training, {len(snaps)} of {len(SNAPSHOTS)} snapshots"
+            )
             lines.append(
                 f"{task}, {ALGOS[key[1]]} seed {key[2]}: {sum(map(len, first.values()))} episodes a snapshot "
-                f"(evaluation seeds {', '.join(map(str, seeds))})"
+                f"(evaluation seeds {', '.join(map(str, seeds))}{training})"
             )
-            for at in SNAPSHOTS:
-                change = mean_ci(paired(snaps[at], first))
-                since = "" if at == SNAPSHOTS[0] else f"; since {SNAPSHOTS[0]}k {_ci(change, True)}"
+            for at in snaps:
+                since = "" if at == start else f"; since {start}k {_ci(mean_ci(paired(snaps[at], first)), True)}"
                 lines.append(f"  {at:>5}k {_ci(mean_ci(snaps[at]))}{since}")
         runs_a = [k for k in here if k[1] == a]
         runs_b = [k for k in here if k[1] == b]
         for ka in runs_a:
             for kb in runs_b:
-                diffs = [paired(found[ka][at], found[kb][at]) for at in SNAPSHOTS]
-                if not all(diffs):
+                both = [at for at in found[ka] if at in found[kb]]
+                diffs = [paired(found[ka][at], found[kb][at]) for at in both]
+                if not both or not all(diffs):
                     continue  # scored on different evaluation seeds: no common starts
                 lines.append(f"{task}, {ALGOS[a]} seed {ka[2]} \u2212 {ALGOS[b]} seed {kb[2]}, same starts:")
-                lines.extend(f"  {at:>5}k {_ci(mean_ci(d), True)}" for at, d in zip(SNAPSHOTS, diffs, strict=True))
+                lines.extend(f"  {at:>5}k {_ci(mean_ci(d), True)}" for at, d in zip(both, diffs, strict=True))
     return "\n".join(lines)
 
 
@@ -133,12 +147,14 @@ def main() -> None:
     parser.add_argument("--a", default="g-sac-2", choices=ALGOS, help="the algorithm whose runs come first")
     parser.add_argument("--b", default="m-sac", choices=ALGOS, help="the algorithm it is compared with")
     parser.add_argument("--results", type=Path, default=ROOT / "results", help="folder of the results files")
+    parser.add_argument("--partial", action="store_true", help="also runs still training, on their snapshots so far")
     args = parser.parse_args()
     if not args.results.is_dir():
         raise SystemExit(f"{args.results}: expected a folder of results files")
-    found = runs(args.results)
+    found = runs(args.results, args.partial)
     if not found:
-        raise SystemExit(f"{args.results}: no {BUDGET}k run has all of its snapshots {SNAPSHOTS} scored")
+        what = "a snapshot" if args.partial else f"all of its snapshots {SNAPSHOTS}"
+        raise SystemExit(f"{args.results}: no {BUDGET}k run has {what} scored")
     print(report(found, args.a, args.b))
 
 
