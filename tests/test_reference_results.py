@@ -178,6 +178,8 @@ def test_budget_stats_reports_a_run_still_training_only_when_asked(tmp_path: Pat
         ("tracking, G-SAC-2 seed 0 - M-SAC seed 0", "    300k +0.132 [+0.080, +0.183]"),
         ("tracking, G-SAC-2 seed 0 - M-SAC seed 0", "   1500k -0.022 [-0.066, +0.022]"),
         ("turn-ccw, M-SAC seed 0:", "   1500k 2.451 [2.169, 2.735]; since 300k +0.641 [+0.245, +1.052]"),
+        ("turn-ccw, G-SAC-2 seed 0:", "   1500k 2.258 [1.973, 2.544]; since 300k +0.720 [+0.332, +1.118]"),
+        ("turn-ccw, G-SAC-2 seed 0 - M-SAC seed 0", "   1500k -0.192 [-0.560, +0.172]"),
         ("turn-cw, M-SAC seed 0:", "   1500k 0.790 [0.706, 0.874]; since 300k +0.246 [+0.162, +0.337]"),
         ("turn-cw, G-SAC-2 seed 0:", "   1500k 0.728 [0.652, 0.804]; since 300k +0.135 [+0.048, +0.230]"),
         ("turn-cw, G-SAC-2 seed 0 - M-SAC seed 0", "   1500k -0.062 [-0.117, -0.004]"),
