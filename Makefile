@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 # CPU build of PyTorch (the machine's wheel); the package itself only asks for a version range.
 TORCH_PIN := torch==2.13.0
 
-.PHONY: setup gl demo test morphologies clean
+.PHONY: setup gl cxx demo test morphologies clean
 
 $(BIN)/tbench: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -14,7 +14,7 @@ $(BIN)/tbench: pyproject.toml
 	$(BIN)/pip install -q -e '.[dev]'
 	touch $@
 
-setup: $(BIN)/tbench gl
+setup: $(BIN)/tbench gl cxx
 
 # Offscreen rendering (MUJOCO_GL=egl, or osmesa) needs Mesa's EGL and GL; install them if absent.
 gl:
@@ -22,6 +22,13 @@ gl:
 	elif command -v apt-get >/dev/null; then \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libgl1 libegl-mesa0 libosmesa6; \
 	else echo "warning: no EGL/GL found and no apt-get: rendering tests will fail" >&2; fi
+
+# torch.compile's CPU kernels (`tbench train --compile`, its tests) need a C++ compiler; install g++ if absent.
+cxx:
+	@if command -v g++ >/dev/null || command -v c++ >/dev/null || command -v clang++ >/dev/null; then :; \
+	elif command -v apt-get >/dev/null; then \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq g++; \
+	else echo "warning: no C++ compiler and no apt-get: --compile and its tests will fail" >&2; fi
 
 demo: setup
 	$(BIN)/tbench generate --bars 3 --out my_models

@@ -52,15 +52,15 @@ def _curve(run: Path, smooth: int = SMOOTH) -> tuple[dict[str, Any], np.ndarray,
     return config, s, w, r
 
 
-def _algo(config: dict[str, Any]) -> str:
+def run_algo(config: dict[str, Any]) -> str:
     """A run's algorithm as the policy files name it (g-sac-N, m-sac, td3, ppo)."""
     return f"g-sac-{config['layers']}" if config["algo"] == "g-sac" else str(config["algo"])
 
 
-def _run_kind(config: dict[str, Any]) -> tuple[int, str, int]:
-    """What makes runs of one algo and task comparable: task version, task keywords, budget."""
+def _run_kind(config: dict[str, Any]) -> tuple[int, str, int, bool]:
+    """What makes runs of one algo and task comparable: task version, task keywords, budget, compiled update."""
     kwargs = json.dumps(config.get("task_kwargs") or {}, sort_keys=True)
-    return int(config.get("version", 0)), kwargs, int(config["steps"])
+    return int(config.get("version", 0)), kwargs, int(config["steps"]), bool(config.get("compile", False))
 
 
 def line_looks(lines: Sequence[tuple[str, str, str]]) -> dict[tuple[str, str], dict[str, str]]:
@@ -121,14 +121,15 @@ def learning_curves(runs: Sequence[Path], out: Path, smooth: int = SMOOTH) -> Pa
     configs = {run: _curve(run, smooth) for run in runs}
     kinds: dict[tuple[str, str], set[tuple[Any, ...]]] = {}
     for config, *_ in configs.values():
-        kinds.setdefault((config["task"], _algo(config)), set()).add(_run_kind(config))
+        kinds.setdefault((config["task"], run_algo(config)), set()).add(_run_kind(config))
     for run, (config, steps, wall, ret) in configs.items():
         if len(steps) == 0:
             raise ValueError(f"{run} has no finished episode yet")
-        algo = label = _algo(config)
+        algo = label = run_algo(config)
         if len(kinds[(config["task"], algo)]) > 1:  # say what tells this line from the algo's others
-            version, kwargs, budget = _run_kind(config)
+            version, kwargs, budget, compiled = _run_kind(config)
             label += f" v{version} {budget // 1000}k" + "".join(f" {k}={v}" for k, v in json.loads(kwargs).items())
+            label += " compiled" * compiled
         earlier = seeds.setdefault((config["task"], label), {}).setdefault(int(config["seed"]), run)
         if earlier != run:
             raise ValueError(f"{earlier} and {run} are both seed {config['seed']} of {label} on {config['task']}")

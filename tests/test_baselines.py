@@ -152,6 +152,72 @@ def test_hand_written_gradients_give_the_bits_of_autograd(algo: str, layers: int
     assert not any(torch.equal(a, b) for a, b in zip(initial, state, strict=False))  # every parameter has moved
 
 
+def test_a_compiled_msac_update_stays_close_to_the_eager_one() -> None:
+    """The compiled M-SAC update (other kernels, the same noise) against the eager one, from the same state and
+    batches: after one update every parameter within float rounding's reach; after 20 still close, not equal."""
+    env = gym.make("tbench/Tracking-v1", bars=3)
+    buffer = _random_buffer(terminal_share=0.1)
+    agents = []
+    for compile_ in (False, True):
+        torch.manual_seed(0)
+        agents.append(SACAgent(SACConfig(algo="m-sac", compile=compile_, threads=1), env))
+    rng = np.random.default_rng(1)
+    batches = [buffer.sample(128, rng) for _ in range(20)]
+    for k, batch in enumerate(batches):
+        for agent in agents:
+            torch.manual_seed(k)
+            agent.update(batch)
+        eager, fast = (_agent_state(a) for a in agents)
+        if k == 0:
+            assert all(torch.allclose(a, b, rtol=1e-5, atol=1e-6) for a, b in zip(eager, fast, strict=True))
+    assert all(torch.allclose(a, b, rtol=0.0, atol=0.02) for a, b in zip(eager, fast, strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(eager, fast, strict=True))  # it is another numerics
+
+
+@pytest.mark.parametrize("algo", ["m-sac", "g-sac"])
+def test_act_draws_the_action_sample_draws(algo: str) -> None:
+    """``act`` (inference mode, no log-probability) gives ``sample``'s action bit for bit from the same
+    generator state, and tanh(mu) when deterministic: training runs act as they did before it."""
+    env = gym.make("tbench/Tracking-v1", bars=3)
+    torch.manual_seed(0)
+    agent = SACAgent(SACConfig(algo=algo), env)
+    obs, _ = env.reset(seed=0)
+    x = torch.from_numpy(obs.astype(np.float32)).unsqueeze(0)
+    for seed in range(5):
+        torch.manual_seed(seed)
+        with torch.no_grad():
+            expected = agent.sample(x)[0][0].numpy()
+        torch.manual_seed(seed)
+        assert np.array_equal(agent.act(obs, deterministic=False), expected)
+    with torch.no_grad():
+        mean = torch.tanh(agent.actor(x)[0])[0].numpy()
+    assert np.array_equal(agent.act(obs, deterministic=True), mean)
+
+
+def test_compile_is_refused_where_it_cannot_run(monkeypatch) -> None:
+    from tensegrity_bench.baselines import sac
+
+    env = gym.make("tbench/Tracking-v1", bars=3)
+    with pytest.raises(ValueError, match="compile: M-SAC's update on the CPU only, got g-sac on cpu"):
+        SACAgent(SACConfig(algo="g-sac", compile=True), env)
+    monkeypatch.setattr(sac.shutil, "which", lambda name: None)
+    with pytest.raises(ValueError, match=r"compile: torch.compile's CPU kernels need a C\+\+ compiler"):
+        SACAgent(SACConfig(algo="m-sac", compile=True), env)
+
+
+def test_compile_is_the_run_s_own(monkeypatch, capsys, tmp_path: Path) -> None:
+    """config.json records --compile; a run started without it is not resumed with it (another numerics)."""
+    run = tmp_path / "run"
+    start = ["train", "--algo", "m-sac", "--steps", "300", "--out", str(run), "--threads", "1"]
+    assert run_cli(start, monkeypatch) == 0
+    assert json.loads((run / "config.json").read_text())["compile"] is False
+    config = (run / "config.json").read_text()
+    assert run_cli(["train", "--resume", str(run), "--steps", "400", "--compile"], monkeypatch) == 2
+    err = capsys.readouterr().err
+    assert "--compile with --resume" in err and "keeps the update it started with" in err and err.count("\n") == 1
+    assert (run / "config.json").read_text() == config
+
+
 def test_adam_step_refuses_optimizers_it_cannot_fuse() -> None:
     from tensegrity_bench.baselines.grads import adam_step
 
@@ -661,6 +727,8 @@ def test_export_helpers_for_sb3_and_plain_modules(tmp_path: Path) -> None:
         (["--device", "tpu"], "--device must be cpu, cuda or cuda:N, got 'tpu'"),
         (["--device", "cuda:x"], "--device must be cpu, cuda or cuda:N, got 'cuda:x'"),
         (["--resume", "/nonexistent/run"], "no such directory"),
+        (["--compile"], "--compile: M-SAC's update on the CPU only, got g-sac on cpu"),
+        (["--compile", "--algo", "td3"], "--compile: M-SAC's update on the CPU only, got td3 on cpu"),
     ],
 )
 def test_train_bad_input(args: list[str], needle: str, monkeypatch, capsys, tmp_path: Path) -> None:

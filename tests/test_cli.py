@@ -201,10 +201,18 @@ def test_bench_prints_every_figure(monkeypatch: pytest.MonkeyPatch, capsys) -> N
     floor_ratio = out["gsac2_matmul_floor_ms"] / out["gsac2_matmul_floor_numpy_ms"]
     assert out["gsac2_floor_torch_vs_numpy"] == pytest.approx(floor_ratio)
     assert out["torch_blas"] and out["numpy_blas"]
+    assert out["msac_compiled_steps_per_s"] > 0  # a C++ compiler is here, as CI's set-up makes sure
+    compiled = out["msac_compiled_steps_per_s"]
+    assert out["msac_compiled_vs_msac"] == pytest.approx(compiled / out["msac_steps_per_s"])
     monkeypatch.setattr(training, "measure", lambda *args: out)  # the table shows the same figures
     assert run_cli(["bench"], monkeypatch) == 0
     table = capsys.readouterr().out
     assert f"{out['gsac2_vs_sb3_sac_at_floor']:.2f}x" in table and f"{out['inference_p50_us']:.0f} us" in table
+    assert f"{out['msac_compiled_vs_msac']:.2f}x eager M-SAC" in table
+    absent = dict(out, msac_compiled_steps_per_s=None, msac_compiled_vs_sb3_sac=None, msac_compiled_vs_msac=None)
+    monkeypatch.setattr(training, "measure", lambda *args: absent)
+    assert run_cli(["bench"], monkeypatch) == 0
+    assert "not here (CPU, C++ compiler)" in capsys.readouterr().out
     assert out["machine"]["cores"] >= 1 and out["machine"]["cpu"] and out["device"] == "cpu"
     assert run_cli(["bench", "--steps", "0"], monkeypatch) == 2
     assert "--steps and --threads must be >= 1" in capsys.readouterr().err

@@ -207,6 +207,81 @@ def test_budget_stats_pairs_only_the_same_starts_and_names_a_bad_file(tmp_path: 
         stats.runs(tmp_path)
 
 
+def _learning_check(algo: str, monkeypatch: pytest.MonkeyPatch, *extra: str) -> object:
+    """learning_check.py's exit (status or message) for seeds 0-2 of a committed grid algo against G-SAC-2's runs."""
+    runs = [str(ROOT / "baselines" / "v1" / "runs" / f"{algo}-tracking-3bar-s{s}-300k") for s in range(3)]
+    monkeypatch.setattr(sys, "argv", ["learning_check.py", *runs, "--reference", "g-sac-2", *extra])
+    check = _v1_script("learning_check")
+    with pytest.raises(SystemExit) as exit_:
+        check.main()
+    return exit_.value.code
+
+
+@pytest.mark.parametrize(
+    ("algo", "outcomes", "status"),
+    [  # baselines/v1/learning_check.py's docstring: what the check says of the grid's other algorithms at 100k
+        ("td3", ["differs", "differs", "differs"], 1),
+        ("m-sac", ["passes", "passes", "unclear"], 1),
+        ("g-sac-1", ["passes", "passes", "passes"], 0),
+        ("g-sac-3", ["unclear", "passes", "unclear"], 1),
+    ],
+)
+def test_the_learning_check_on_the_committed_runs(
+    algo: str, outcomes: list[str], status: int, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = _learning_check(algo, monkeypatch)
+    lines = capsys.readouterr().out.splitlines()
+    scores = [line for line in lines if line.startswith("  ")]
+    assert [line.split(": ")[0].strip() for line in scores] == [
+        "training return",
+        "late training return",
+        "nominal approach",
+    ]
+    assert [line.rsplit(": ", 1)[1] for line in scores] == outcomes
+    assert "against G-SAC-2 seeds 0, 1, 2, 3, 4" in lines[0]
+    assert code == status
+
+
+def test_the_compiled_msac_update_passes_its_learning_check(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The committed check of `tbench train --compile` (README, issue 21): its three runs against M-SAC's grid seeds."""
+    checks = ROOT / "baselines" / "v1" / "checks"
+    runs = [str(checks / f"m-sac-compile-tracking-3bar-s{s}-100k") for s in range(3)]
+    monkeypatch.setattr(sys, "argv", ["learning_check.py", *runs, "--results", str(ROOT / "results" / "checks")])
+    with pytest.raises(SystemExit) as exit_:
+        _v1_script("learning_check").main()
+    out = capsys.readouterr().out
+    assert exit_.value.code == 0, out
+    assert "against M-SAC seeds 0, 1, 2, 3, 4" in out and out.count(": passes") == 3
+    assert "nominal approach: candidates 0.334 / 0.375 / 0.333 (mean 0.347)" in out  # as the README states
+    assert all(json.loads(Path(run, "config.json").read_text())["compile"] for run in runs)
+
+
+def test_the_learning_check_leaves_out_a_score_it_lacks_and_names_bad_runs(tmp_path: Path) -> None:
+    check = _v1_script("learning_check")
+    runs = ROOT / "baselines" / "v1" / "runs"
+    candidate = tmp_path / "g-sac-2-bf16-s0"  # no nominal results file under this name
+    candidate.mkdir()
+    for name in ("config.json", "curve.csv"):
+        shutil.copy(runs / "g-sac-2-tracking-3bar-s0-300k" / name, candidate / name)
+    reference = [check.load(runs / f"g-sac-2-tracking-3bar-s{s}-300k", 100_000, ROOT / "results") for s in (1, 2, 3)]
+    text, ok = check.report([check.load(candidate, 100_000, tmp_path)], reference, 100_000)
+    assert "nominal approach: left out" in text and "RUN/policy.pt" in text
+    assert ok and text.endswith("verdict: consistent with the reference")
+    with pytest.raises(SystemExit, match="trained to 300,000 steps, expected at least 400,000"):
+        check.load(candidate, 400_000, tmp_path)
+    with pytest.raises(SystemExit, match="expected a 3-bar v1 tracking run"):
+        check.load(runs / "g-sac-2-turn-ccw-3bar-s0-300k", 100_000, tmp_path)
+    with pytest.raises(SystemExit, match=r"expected a training run folder \(config.json, curve.csv\)"):
+        check.load(tmp_path, 100_000, tmp_path)
+
+
+def test_the_learning_check_refuses_a_bad_step_count(monkeypatch: pytest.MonkeyPatch) -> None:
+    code = _learning_check("td3", monkeypatch, "--steps", "1500")
+    assert code == "--steps: expected a multiple of 1000 of at least 10000, got 1500"
+
+
 @pytest.mark.parametrize(
     ("seed", "counts"),
     [

@@ -64,3 +64,6 @@ if [ -n "$(landed $runs/g-sac-{1,3}-tracking-3bar-s[0-9]-300k)" ]; then
 else
   echo "not yet:   $FIGURES/grid_depth_ablation.png (no G-SAC-1 or G-SAC-3 run has landed)"
 fi
+# The learning check of M-SAC's compiled update (issue 21; baselines/v1/learning_check.py): its three
+# 100k-step tracking runs (baselines/v1/checks/) beside the grid's eager M-SAC seeds 0-4 (300k).
+plot check_m_sac_compile.png curves $runs/m-sac-tracking-3bar-s[0-4]-300k baselines/v1/checks/m-sac-compile-tracking-3bar-s[0-2]-100k

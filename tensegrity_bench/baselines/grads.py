@@ -45,14 +45,24 @@ def squashed_gaussian(mu: torch.Tensor, log_std: torch.Tensor) -> Squashed:
     stability. The order of the operations is part of the contract: autograd numbers its graph
     nodes in this order, and :func:`squashed_gaussian_backward` adds gradients in the engine's order.
     """
-    std = log_std.exp()
-    noise = torch.randn_like(mu)
-    u = mu + std * noise
+    std, noise, u = _pre_tanh(mu, log_std)
     log_prob = -0.5 * noise.square() - log_std - HALF_LOG_2PI
     log_2_minus_u = LOG_2 - u
     minus_2u = -2.0 * u
     log_prob = log_prob - 2.0 * (log_2_minus_u - F.softplus(minus_2u))
     return Squashed(torch.tanh(u), log_prob.sum(dim=-1), std, noise, minus_2u)
+
+
+def _pre_tanh(mu: torch.Tensor, log_std: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """std, the standard normal noise (one draw of torch's generator) and u = mu + std * noise."""
+    std = log_std.exp()
+    noise = torch.randn_like(mu)
+    return std, noise, mu + std * noise
+
+
+def squashed_action(mu: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """:func:`squashed_gaussian`'s action alone (acting needs no log-probability): the same draws and bits."""
+    return torch.tanh(_pre_tanh(mu, log_std)[2])
 
 
 def squashed_gaussian_backward(
@@ -145,6 +155,7 @@ def mlp_actor_backward(
     return [t for g, x in ((g1, saved.x), (g2, saved.h1), (g3, saved.h2)) for t in (g.t().mm(x), g.sum(0))]
 
 
+@torch.compiler.disable  # a compiled update (sac.compiled) runs it eagerly between its pieces
 def adam_step(optimizers: tuple[torch.optim.Adam, ...]) -> None:
     """One fused Adam step of every parameter of ``optimizers`` (one group each, the same settings).
 

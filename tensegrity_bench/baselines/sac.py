@@ -8,6 +8,7 @@ file. Shared pieces live in their own modules (networks, grads, replay, graph_ba
 from __future__ import annotations
 
 import copy
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -57,7 +58,37 @@ class SACConfig:
     snapshot_every: NonNegativeInt = 0  # env steps between policy snapshots (snapshots/policy-STEP.pt); 0: none
     threads: PositiveInt = 2  # torch threads
     device: str = "cpu"  # where the networks train: cpu or cuda[:N] (config.json files before it lack it: cpu)
+    compile: bool = False  # m-sac on the CPU: the update through torch.compile, faster, other bits (compiled)
     tbench_version: str = field(default=__version__)
+
+
+def check_compile(algo: str, device: str) -> None:
+    """ValueError (one line) unless a compiled update runs here: M-SAC, the CPU, a C++ compiler."""
+    if algo != "m-sac" or torch.device(device).type != "cpu":
+        raise ValueError(f"M-SAC's update on the CPU only, got {algo} on {device}")
+    if not any(shutil.which(cxx) for cxx in ("g++", "c++", "clang++")):
+        raise ValueError("torch.compile's CPU kernels need a C++ compiler (g++ or clang++), none found")
+
+
+def compiled(
+    update: Callable[[tuple[torch.Tensor, ...]], dict[str, torch.Tensor]], config: SACConfig
+) -> Callable[[tuple[torch.Tensor, ...]], dict[str, torch.Tensor]]:
+    """M-SAC's update through ``torch.compile`` (Inductor, static shapes, its C++ wrapper), compiled at the first call.
+
+    The Adam steps stay eager between the compiled pieces (``grads.adam_step`` is not traced); the
+    noise comes from torch's own generator as in eager mode (Inductor's ``fallback_random``), so a
+    compiled run draws the same numbers as an eager one and differs from it only by the fused kernels'
+    rounding, which SAC's updates then amplify: a change of numerics, checked by learning
+    (``baselines/v1/learning_check.py``), not by bits. The graph actor is not compiled: its edge block
+    is a numba kernel that ``torch.compile`` cannot trace. Inductor needs a C++ compiler.
+    """
+    try:
+        check_compile(config.algo, config.device)
+    except ValueError as err:
+        raise ValueError(f"compile: {err}") from None
+    options: dict[str, str | int | bool | Callable[..., Any]] = {"cpp_wrapper": True, "fallback_random": True}
+    with torchscript():  # Inductor's first import defines torch.jit modules (torch.utils.mkldnn): torch's own notice
+        return torch.compile(update, dynamic=False, options=options)  # type: ignore[return-value]
 
 
 class GraphPolicyNet(nn.Module):
@@ -110,6 +141,9 @@ class SACAgent:
         self._critic_params = list(self.critic.parameters())
         self._target_params = list(self.critic_target.parameters())
         self._policy_module: torch.jit.ScriptModule | None = None
+        self._update: Callable[[tuple[torch.Tensor, ...]], dict[str, torch.Tensor]] = self._update_eager
+        if config.compile:
+            self._update = compiled(self._update_eager, config)
 
     def policy_module(self) -> torch.jit.ScriptModule:
         """The policy-file module (deterministic tanh(mu)) on the CPU, scripted once.
@@ -140,19 +174,24 @@ class SACAgent:
         s = grads.squashed_gaussian(*self.actor(obs))
         return s.action, s.log_prob
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
-        """One action for one observation."""
+        """One action for one observation: tanh(mu), or :meth:`sample`'s action (the same draw and bits)."""
         x = torch.from_numpy(np.asarray(obs, dtype=np.float32)).unsqueeze(0).to(self.device)
-        action = torch.tanh(self.actor(x)[0])[0] if deterministic else self.sample(x)[0][0]
-        return action.cpu().numpy()
+        mu, log_std = self.actor(x)
+        action = torch.tanh(mu) if deterministic else grads.squashed_action(mu, log_std)
+        return action[0].cpu().numpy()
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
         """One gradient step of critic, actor and temperature, then the Polyak update (no .item()).
 
         Gradients are written by hand (``grads``), except the G-SAC actor's own backward: the same
         kernels and the same bits as :meth:`update_reference`, at a fraction of autograd's overhead.
+        With ``config.compile`` the same code runs through :func:`compiled`: other bits.
         """
+        return self._update(batch)
+
+    def _update_eager(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
         obs, action, reward, next_obs, terminated = self._on_device(batch)
         batch_size = obs.shape[0]
         with torch.no_grad():

@@ -45,7 +45,7 @@ from threadpoolctl import threadpool_limits
 from torch.utils._python_dispatch import TorchDispatchMode
 
 from tensegrity_bench.baselines.replay import ReplayBuffer
-from tensegrity_bench.baselines.sac import SACAgent, SACConfig, export
+from tensegrity_bench.baselines.sac import SACAgent, SACConfig, check_compile, export
 from tensegrity_bench.bench import machine
 
 ENV_ID = "tbench/Tracking-v1"  # the default task; every side steps it
@@ -61,9 +61,11 @@ class _SACLoop:
     ``reset``); the warm-up (filling the buffer past the first updates) is not counted.
     """
 
-    def __init__(self, algo: str, steps: int, naive: bool = False, fused: bool = True, device: str = "cpu") -> None:
+    def __init__(
+        self, algo: str, steps: int, naive: bool = False, fused: bool = True, device: str = "cpu", compile: bool = False
+    ) -> None:
         self.env = gym.make(ENV_ID, bars=3)
-        self.agent = SACAgent(SACConfig(algo=algo, device=device), self.env, naive=naive)
+        self.agent = SACAgent(SACConfig(algo=algo, device=device, compile=compile), self.env, naive=naive)
         if algo == "g-sac":
             actor: Any = self.agent.actor
             actor.actor.fused &= fused
@@ -362,8 +364,10 @@ def _inference_p50_us() -> dict[str, float]:
 def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str, Any]:
     """All figures of ``tbench bench`` (keys as in its --json output).
 
-    ``device`` is where the five training sides run (every side on the same one); the matmul floor
-    and the policy-file inference are CPU figures whatever it is.
+    ``device`` is where the training sides run (every side on the same one); the matmul floor
+    and the policy-file inference are CPU figures whatever it is. M-SAC's compiled update
+    (``SACConfig.compile``, other bits) is a sixth side where it runs (the CPU, a C++ compiler; it
+    compiles in the warm-up); elsewhere its keys are None.
     """
     torch.set_num_threads(threads)
     sides: dict[str, Any] = {
@@ -373,6 +377,11 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
         "msac": _SACLoop("m-sac", steps, device=device),
         "sb3_sac": _SB3Loop(device),
     }
+    try:
+        check_compile("m-sac", device)
+        sides["msac_compiled"] = _SACLoop("m-sac", steps, device=device, compile=True)
+    except ValueError:
+        pass
     out: dict[str, Any] = {f"{name}_steps_per_s": rate for name, rate in _interleaved(sides, steps).items()}
     out["env_step_ms"] = 1e3 * sides["gsac2"].env_seconds / steps
     del sides
@@ -386,6 +395,9 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
     out["gsac2_vs_unfused"] = out["gsac2_steps_per_s"] / out["gsac2_unfused_steps_per_s"]
     out["gsac2_vs_sb3_sac"] = out["gsac2_steps_per_s"] / out["sb3_sac_steps_per_s"]
     out["msac_vs_sb3_sac"] = out["msac_steps_per_s"] / out["sb3_sac_steps_per_s"]
+    compiled = out.setdefault("msac_compiled_steps_per_s", None)
+    out["msac_compiled_vs_sb3_sac"] = None if compiled is None else compiled / out["sb3_sac_steps_per_s"]
+    out["msac_compiled_vs_msac"] = None if compiled is None else compiled / out["msac_steps_per_s"]
     # the most gsac2_vs_sb3_sac can be here with the update's matmuls at their floor and all else free
     for key in ("", "_bf16", "_numpy"):
         at_floor = 1e3 / (out["env_step_ms"] + out[f"gsac2_matmul_floor{key}_ms"])

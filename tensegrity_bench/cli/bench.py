@@ -134,6 +134,13 @@ def bench(
             f"{result['gsac2_vs_sb3_sac_at_floor_bf16']:.2f}x with bf16; env step {result['env_step_ms']:.2f} ms",
         ),
         ("  ratio M-SAC / SB3 SAC", f"{result['msac_vs_sb3_sac']:.2f}x", ">= 3x"),
+        (
+            "  M-SAC compiled (--compile) / SB3 SAC",
+            "-" if result["msac_compiled_vs_sb3_sac"] is None else f"{result['msac_compiled_vs_sb3_sac']:.2f}x",
+            "not here (CPU, C++ compiler)"
+            if result["msac_compiled_vs_msac"] is None
+            else f"{result['msac_compiled_vs_msac']:.2f}x eager M-SAC; other bits",
+        ),
         ("G-SAC-2 update (median)", f"{result['gsac2_update_ms']:.2f} ms", ""),
         (
             f"  its {result['gsac2_update_matmuls']} matmuls alone",

@@ -72,6 +72,13 @@ def train(
             help="Where the networks train: cpu (default) or cuda[:N]; with --resume, the run's own unless given."
         ),
     ] = None,
+    compiled: Annotated[
+        bool,
+        typer.Option(
+            "--compile",
+            help="M-SAC on the CPU: its update through torch.compile (faster; other bits than eager, see README).",
+        ),
+    ] = False,
     checkpoint_minutes: Annotated[float, typer.Option(help="Minutes between checkpoints.")] = 5.0,
     tensorboard: Annotated[
         Path | None,
@@ -126,6 +133,8 @@ def train(
                 raise UserError(f"--steps {steps} with --resume {resume}: its checkpoint is at step {done} already")
             changes["steps"] = steps
         run = resume
+        if compiled and not getattr(config, "compile", False):
+            raise UserError(f"--compile with --resume {resume}: a run keeps the update it started with (config.json)")
         if config.task not in TASKS:
             raise UserError(
                 f"--resume {resume}: its task {config.task!r} is not registered (a plugin's task needs the plugin:"
@@ -162,6 +171,13 @@ def train(
             raise UserError(f"--layers must be 1, 2 or 3, got {layers}")
         if not 3 <= bars <= 12:
             raise UserError(f"--bars must be a whole number from 3 to 12, got {bars}")
+        if compiled:
+            from tensegrity_bench.baselines.sac import check_compile
+
+            try:
+                check_compile(algo, device or "cpu")
+            except ValueError as err:
+                raise UserError(f"--compile: {err}") from None
         steps = 100_000 if steps is None else steps
         if steps < 1:
             raise UserError(f"--steps must be >= 1, got {steps}")
@@ -198,7 +214,10 @@ def train(
             **({} if threads is None else {"threads": threads}),  # else the config's default
             **({} if device is None else {"device": device}),
         }
-        config = SACConfig(layers=layers, **common) if algo in ("g-sac", "m-sac") else SB3Config(**common)
+        if algo in ("g-sac", "m-sac"):
+            config = SACConfig(layers=layers, compile=compiled, **common)
+        else:
+            config = SB3Config(**common)
         try:
             rundir.write_config(run, config)
             held.enter_context(rundir.locked(run))
