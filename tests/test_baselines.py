@@ -170,7 +170,10 @@ def test_a_compiled_msac_update_stays_close_to_the_eager_one() -> None:
         eager, fast = (_agent_state(a) for a in agents)
         if k == 0:
             assert all(torch.allclose(a, b, rtol=1e-5, atol=1e-6) for a, b in zip(eager, fast, strict=True))
-    assert all(torch.allclose(a, b, rtol=0.0, atol=0.02) for a, b in zip(eager, fast, strict=True))
+    # Adam moves a parameter by about lr (3e-4) an update whatever its gradient, so 20 updates part the two by
+    # at most ~2 x 20 x lr; the moments scale with the gradients and are compared after the first update only
+    params = [[p.detach() for p in (*a.actor.parameters(), *a.critic.parameters())] for a in agents]
+    assert all(torch.allclose(a, b, rtol=0.0, atol=0.02) for a, b in zip(*params, strict=True))
     assert not all(torch.equal(a, b) for a, b in zip(eager, fast, strict=True))  # it is another numerics
 
 
