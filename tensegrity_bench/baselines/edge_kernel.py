@@ -8,16 +8,20 @@ For a receiver-sorted graph of uniform in-degree k, message passing needs per re
 message MLP's first layer, s(i,k): the k-th sender). Written with torch ops that is a split of the
 [W_r; W_s] projection, a bias add, a matmul that writes the edge term W_e E as a [B, V k, d_h]
 tensor, a gather, two broadcast adds, a ReLU and a sum over a [B, V, k, d_h] tensor, each a pass over
-memory, with as many again in the backward. Here the forward is one pass that reads R and P in place
-from the projection, adds the bias, forms each edge's term in a scratch row of d_h floats (d_e = 4
-products per element) and keeps only the ReLU mask (one byte per element; not even that where no
-gradient is wanted), and the backward one pass (after zeroing the senders' rows) that writes the
-projection's gradient in the same layout; W_e's gradient and the bias's are the same matmul and sum
-autograd runs for the torch expression. The loops add in the order torch's ops do (the bias first,
-then the sender, then the edge term's products left to right, as the GEMM accumulates them; with the
-one-hot edge types only the distance's product is rounded), so results were bit-identical to the
-torch expression on the machines tested (the tests check outputs and gradients to float tolerance,
-and whole SAC updates).
+memory, with as many again in the backward. Here the forward reads R and P in place from the
+projection, adds the bias, and forms each edge in one pass over its d_h lanes (its d_e = 4 products,
+the pre-activation, the ReLU and the receiver's sum), keeping only the ReLU mask (one byte per
+element; not even that where no gradient is wanted); the backward is one pass (after zeroing the
+senders' rows) that writes the projection's gradient in the same layout; W_e's gradient and the
+bias's are the same matmul and sum autograd runs for the torch expression. The loops add in the
+order torch's ops do (the bias first, then the sender, then the edge term's products left to right,
+as the GEMM accumulates them; with the one-hot edge types only the distance's product is rounded),
+so results were bit-identical to the torch expression on the machines tested (the tests check
+outputs and gradients to float tolerance, and whole SAC updates).
+
+Each sample's rows are its own, so where torch runs on more than one thread the kernels split the
+batch over as many of numba's threads (``parallel=True``): the same operations on each element, so
+the same bits as on one thread (a test checks).
 
 numba compiles the loops on first use (cached on disk, ``cache=True``); the torch expression
 (``networks._edge_sum``) stays the reference path and is used wherever this one does not apply (no
@@ -31,9 +35,13 @@ from typing import Any
 import numpy as np
 import torch
 
+D_E = 4  # the edge features the loops are written for (the graph observation's: distance, one-hot type)
+
 njit: Any
+prange: Any = range
 try:
-    from numba import njit
+    import numba
+    from numba import njit, prange
 except ImportError:  # the torch path still works; ``available()`` says which one runs
     njit = None
 
@@ -43,7 +51,9 @@ def available() -> bool:
     return njit is not None
 
 
-def _forward(
+def _forward_rows(
+    lo: int,
+    hi: int,
     rp: np.ndarray,
     sp: np.ndarray,
     s0: int,
@@ -55,20 +65,19 @@ def _forward(
     out: np.ndarray,
     mask: np.ndarray,
 ) -> None:
-    # R_i is rp[b, i, 0] (+ bias where it has d_h entries), P_j is sp[b, j, s0]: rp and sp are
-    # [B, V, parts, d_h], so the two halves of one projection are read in place, each row a contiguous
-    # array (a column offset inside a row would defeat vectorization). Each inner loop runs over one row and
-    # touches few arrays, so LLVM vectorizes it (its runtime alias checks stay within bounds); the
-    # ReLU's zero is a float32, so no lane widens to float64. An empty ``mask`` is not written
-    # (inference, no backward).
-    batch, nodes, hidden = out.shape
-    d_e = e.shape[2]
+    # Samples lo..hi-1. R_i is rp[b, i, 0] (+ bias where it has d_h entries), P_j is sp[b, j, s0]: rp
+    # and sp are [B, V, parts, d_h], so the two halves of one projection are read in place, each row
+    # a contiguous array (a column offset inside a row would defeat vectorization). Each edge is one
+    # pass over its d_h lanes (d_e = 4, its four products summed left to right, as in the GEMM), which
+    # LLVM vectorizes; the ReLU's zero is a float32, so no lane widens to float64. An empty ``mask``
+    # is not written (inference, no backward).
+    nodes, hidden = out.shape[1], out.shape[2]
     zero = np.float32(0.0)
-    has_bias, has_mask = bias.shape[0] == hidden, mask.shape[0] == batch
-    t = np.empty(hidden, dtype=out.dtype)  # one edge's pre-activation
+    has_bias, has_mask = bias.shape[0] == hidden, mask.shape[0] == out.shape[0]
     r = np.empty(hidden, dtype=out.dtype)  # the receiver's term
     acc = np.empty(hidden, dtype=out.dtype)  # the receiver's sum
-    for b in range(batch):
+    w0, w1, w2, w3 = w_t[0], w_t[1], w_t[2], w_t[3]
+    for b in range(lo, hi):
         for i in range(nodes):
             row = rp[b, i, 0]
             if has_bias:
@@ -82,29 +91,25 @@ def _forward(
             for kk in range(k):
                 edge = i * k + kk
                 p = sp[b, sender[edge], s0]
-                w = w_t[0]
-                x = e[b, edge, 0]
-                for c in range(hidden):
-                    t[c] = x * w[c]
-                for q in range(1, d_e):
-                    w = w_t[q]
-                    x = e[b, edge, q]
-                    for c in range(hidden):
-                        t[c] += x * w[c]
-                for c in range(hidden):
-                    t[c] = r[c] + p[c] + t[c]
+                x0, x1, x2, x3 = e[b, edge, 0], e[b, edge, 1], e[b, edge, 2], e[b, edge, 3]
                 if has_mask:
                     m = mask[b, edge]
                     for c in range(hidden):
-                        m[c] = t[c] > zero
-                for c in range(hidden):
-                    acc[c] += max(t[c], zero)
+                        t = r[c] + p[c] + (((x0 * w0[c] + x1 * w1[c]) + x2 * w2[c]) + x3 * w3[c])
+                        m[c] = t > zero
+                        acc[c] += max(t, zero)
+                else:  # the same lanes without the mask
+                    for c in range(hidden):
+                        t = r[c] + p[c] + (((x0 * w0[c] + x1 * w1[c]) + x2 * w2[c]) + x3 * w3[c])
+                        acc[c] += max(t, zero)
             o = out[b, i]
             for c in range(hidden):
                 o[c] = acc[c]
 
 
-def _backward(
+def _backward_rows(
+    lo: int,
+    hi: int,
     grad: np.ndarray,
     mask: np.ndarray,
     sender: np.ndarray,
@@ -112,16 +117,16 @@ def _backward(
     gr: np.ndarray,
     gs: np.ndarray,
     s0: int,
-    g_et,
+    g_et: np.ndarray,
 ) -> None:
-    # g_recv into gr[b, i, 0], g_send summed into gs[b, j, s0]; layouts as in _forward
-    batch, nodes, hidden = grad.shape
-    for b in range(batch):
+    # Samples lo..hi-1: g_recv into gr[b, i, 0], g_send summed into gs[b, j, s0]; layouts as in _forward_rows
+    nodes, hidden = grad.shape[1], grad.shape[2]
+    for b in range(lo, hi):
         for j in range(gs.shape[1]):
             p = gs[b, j, s0]
             for c in range(hidden):
                 p[c] = 0.0
-    for b in range(batch):
+    for b in range(lo, hi):
         for i in range(nodes):
             g = grad[b, i]
             row = gr[b, i, 0]
@@ -139,9 +144,53 @@ def _backward(
                     p[c] += x
 
 
+# Each sample's rows are its own, so the samples run in any order, or at once, to the same bits:
+# these split the batch into ``chunks`` (one per thread) and run them in parallel.
+def _forward_parallel(chunks, rp, sp, s0, bias, e, w_t, sender, k, out, mask):  # type: ignore[no-untyped-def]
+    batch = out.shape[0]
+    for c in prange(chunks):
+        _forward_rows(c * batch // chunks, (c + 1) * batch // chunks, rp, sp, s0, bias, e, w_t, sender, k, out, mask)
+
+
+def _backward_parallel(chunks, grad, mask, sender, k, gr, gs, s0, g_et):  # type: ignore[no-untyped-def]
+    batch = grad.shape[0]
+    for c in prange(chunks):
+        _backward_rows(c * batch // chunks, (c + 1) * batch // chunks, grad, mask, sender, k, gr, gs, s0, g_et)
+
+
 if njit is not None:
-    _forward = njit(cache=True, boundscheck=False)(_forward)
-    _backward = njit(cache=True, boundscheck=False)(_backward)
+    _forward_rows, _backward_rows = (njit(cache=True, boundscheck=False)(f) for f in (_forward_rows, _backward_rows))
+    _forward_parallel, _backward_parallel = (
+        njit(cache=True, boundscheck=False, parallel=True)(f) for f in (_forward_parallel, _backward_parallel)
+    )
+
+
+def _threads(batch: int) -> int:
+    """Threads for the kernels: as many as torch's ops use, at most one per sample; numba's pool set to them."""
+    threads = min(torch.get_num_threads(), batch, numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+    if threads > 1 and numba.get_num_threads() != threads:
+        numba.set_num_threads(threads)
+    return threads
+
+
+def _forward(*args: Any) -> None:
+    """The forward on ``_forward_rows``'s arrays (less ``lo``, ``hi``), on :func:`_threads` threads."""
+    batch = args[-2].shape[0]  # out: [B, V, d_h]
+    threads = _threads(batch)
+    if threads > 1:
+        _forward_parallel(threads, *args)
+    else:
+        _forward_rows(0, batch, *args)
+
+
+def _backward(*args: Any) -> None:
+    """The backward on ``_backward_rows``'s arrays (less ``lo``, ``hi``), on :func:`_threads` threads."""
+    batch = args[0].shape[0]  # grad: [B, V, d_h]
+    threads = _threads(batch)
+    if threads > 1:
+        _backward_parallel(threads, *args)
+    else:
+        _backward_rows(0, batch, *args)
 
 
 def edge_sum(
@@ -158,9 +207,11 @@ def edge_sum(
     ``recv`` [B, V, d_h] and ``send`` [B, V, d_h]; or ``send`` None and ``recv`` [B, V, 2 d_h], one
     projection whose halves are R and P, read in place (the fast path's [W_r; W_s] product), its
     gradient written the same way (no split, no concatenation). ``bias`` [d_h] or None is added to R
-    first, as ``R + bias`` would be. ``edges`` [B, V k, d_e] (receiver-sorted, no gradient), ``w_e``
-    [d_h, d_e]. Where no gradient is wanted (no_grad, inference) the ReLU mask is not written.
+    first, as ``R + bias`` would be. ``edges`` [B, V k, 4] (receiver-sorted, no gradient), ``w_e``
+    [d_h, 4]. Where no gradient is wanted (no_grad, inference) the ReLU mask is not written.
     """
+    if w_e.shape[-1] != D_E:
+        raise ValueError(f"the compiled edge block takes {D_E} edge features, got {w_e.shape[-1]}")
     wanted = (t for t in (recv, send, bias, w_e) if t is not None)
     if torch.is_grad_enabled() and any(t.requires_grad for t in wanted):
         return FusedEdgeSum.apply(recv, send, bias, edges, w_e, sender, k)
