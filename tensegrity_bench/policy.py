@@ -113,16 +113,24 @@ def _tensor(x: Any) -> torch.Tensor:
 
 
 class Policy:
-    """A loaded, checked policy file (TorchScript, or ONNX for ``.onnx``); ``act`` maps observations to actions."""
+    """A loaded, checked policy file (TorchScript, or ONNX for ``.onnx``); ``act`` maps observations to actions.
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    ``native=True`` runs a G-SAC or M-SAC TorchScript file in the native runtime
+    (:mod:`tensegrity_bench.native_policy`: compiled loops, no torch per call; the same actions to
+    float rounding, not bit for bit); ``runtime`` says which runs it.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], native: bool = False) -> None:
         self.path = Path(path)
         if not self.path.is_file():
             raise PolicyError(f"policy file {self.path} does not exist")
         self.sha256 = sha256_of(self.path)
         self._graph: tuple[torch.Tensor, torch.Tensor] | None = None
         self._onnx: Any = None
+        self._native: Any = None
         if self.path.suffix == ".onnx":
+            if native:
+                raise PolicyError(f"{self.path.name}: the native runtime reads TorchScript policy files, not ONNX")
             self._load_onnx()
             return
         extra = {META_FILE: ""}
@@ -137,6 +145,20 @@ class Policy:
         self.module.eval()
         for param in self.module.parameters():  # no autograd graph is ever recorded: no no_grad() per call
             param.requires_grad_(False)
+        if native:
+            from tensegrity_bench.native_policy import NativePolicy, NativePolicyError
+
+            try:
+                self._native = NativePolicy(
+                    self.module.state_dict(), self.meta.obs_mode, self.meta.algo, self.path.name
+                )
+            except NativePolicyError as err:
+                raise PolicyError(str(err)) from None
+
+    @property
+    def runtime(self) -> str:
+        """What computes the actions: "torchscript", "onnxruntime" or "native"."""
+        return "native" if self._native is not None else "onnxruntime" if self._onnx is not None else "torchscript"
 
     def _load_onnx(self) -> None:
         from tensegrity_bench.onnx_policy import META_KEY, OnnxPolicyError, OnnxRunner
@@ -166,6 +188,8 @@ class Policy:
             raise PolicyError(f"{self.path.name} needs obs_mode {self.meta.obs_mode!r}, the env has {base.obs_mode!r}")
         self._graph = (torch.as_tensor(base.edge_index), torch.as_tensor(base.active_edges))
         self._n_act = int(base.action_space.shape[0])
+        if self._native is not None and self.meta.obs_mode == "graph":
+            self._native.bind(np.asarray(base.edge_index), np.asarray(base.active_edges))
 
     def _feeds(self, obs: Any) -> dict[str, np.ndarray]:
         """The ONNX inputs of an observation batch (named as in tensegrity_bench.onnx_policy)."""
@@ -189,7 +213,9 @@ class Policy:
         if self._graph is None:
             raise PolicyError("call bind(env) before act()")
         try:
-            if self._onnx is not None:
+            if self._native is not None:
+                out = self._native(obs)
+            elif self._onnx is not None:
                 out = self._onnx(self._feeds(obs))
             elif self.meta.obs_mode == "flat":
                 with torch.inference_mode():  # no autograd bookkeeping at all: ~8 % off one G-SAC-2 call

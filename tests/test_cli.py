@@ -192,6 +192,7 @@ def test_bench_prints_every_figure(monkeypatch: pytest.MonkeyPatch, capsys) -> N
     assert all(out[k] > 0 for k in (*keys, *ratios, "sb3_sac_steps_per_s", "inference_p50_us", "inference_onnx_p50_us"))
     assert out["gsac2_update_matmuls"] > 0 and 0.5 < out["gsac2_update_matmul_gflop"] < 1.2  # 0.84 at paper sizes
     assert out["inference_matmuls"] == 8 and out["inference_matmul_floor_us"] > 0 and out["inference_vs_floor"] > 0
+    assert out["inference_native_p50_us"] > 0 and out["inference_native_max_abs_diff"] < 1e-5
     assert 0 < out["env_step_ms"] < 1e3 / out["gsac2_steps_per_s"]  # timed inside the G-SAC-2 loop
     at_floor = 1e3 / (out["env_step_ms"] + out["gsac2_matmul_floor_ms"]) / out["sb3_sac_steps_per_s"]
     assert out["gsac2_vs_sb3_sac_at_floor"] == pytest.approx(at_floor)

@@ -124,7 +124,8 @@ def _policy(tmp: Path, obs_mode: str = "flat") -> Path:
         from tensegrity_bench.baselines.sac import ExportedGraphPolicy
 
         module = ExportedGraphPolicy(GraphActor(2))
-    return save_policy(module, tmp / f"{obs_mode}.pt", PolicyMeta(obs_mode, "tracking", 3, "test", obs_mode))
+    algo = "g-sac-2" if obs_mode == "graph" else "test"
+    return save_policy(module, tmp / f"{obs_mode}.pt", PolicyMeta(obs_mode, "tracking", 3, algo, obs_mode))
 
 
 @pytest.mark.parametrize("obs_mode", ["flat", "graph"])
@@ -141,6 +142,14 @@ def test_full_hw_eval_loop_against_the_twin(tmp_path: Path, obs_mode: str) -> No
     assert len(lines) == 100 and lines[0]["can_tx"][0]["data"] == "fffffffffffffffc"
     assert all(len(x["mocap"]) == 6 for x in lines) and all(x["fault"] is None for x in lines)
     assert any(x["can_rx"] for x in lines)  # the twin answered
+    assert results.provenance["policy_runtime"] == "torchscript"
+
+
+def test_hw_eval_acts_through_the_native_runtime_when_asked(tmp_path: Path) -> None:
+    results = hw_eval(_policy(tmp_path, "graph"), EXAMPLE, "tracking", 1.0, twin=True, log_path=tmp_path / "log.jsonl",
+                      native=True)  # fmt: skip
+    assert results.provenance["policy_runtime"] == "native"
+    assert results.timing is not None and results.timing["steps"] == 50 and not results.cells[0].flagged
 
 
 def test_stale_mocap_stops_the_trial_in_the_safe_state(tmp_path: Path, monkeypatch) -> None:

@@ -315,10 +315,12 @@ def _inference_p50_us() -> dict[str, float]:
     """p50 of one G-SAC-2 policy-file call on a single observation (what a robot runs per step).
 
     Both formats of the same policy, through ``Policy.act`` as ``tbench eval`` calls it: the
-    TorchScript file and its ONNX file (ONNX Runtime, one thread). Beside them the file's floor: its
-    own matrix products (the edge-MLP on every edge, as the file computes it) replayed alone, each
-    at its median; the dispatch mode cannot see inside TorchScript, so they are recorded from the
-    same forward in eager PyTorch.
+    TorchScript file and its ONNX file (ONNX Runtime, one thread); and the TorchScript file in the
+    native runtime (``Policy(path, native=True)``, as ``tbench hw eval --native`` runs it), with its
+    largest difference from the TorchScript action on the same observation. Beside them the file's
+    floor: its own matrix products (the edge-MLP on every edge, as the file computes it) replayed
+    alone, each at its median; the dispatch mode cannot see inside TorchScript, so they are
+    recorded from the same forward in eager PyTorch.
     """
     import tempfile
     from pathlib import Path
@@ -332,13 +334,17 @@ def _inference_p50_us() -> dict[str, float]:
     batch = {k: v[None] for k, v in obs.items()}
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
+        pt = export(agent, Path(tmp) / "p.pt", "bench")
         files = {
-            "pt": export(agent, Path(tmp) / "p.pt", "bench"),
-            "onnx": export_onnx(agent, Path(tmp) / "p.onnx", "bench"),
+            "pt": (pt, False),
+            "onnx": (export_onnx(agent, Path(tmp) / "p.onnx", "bench"), False),
+            "native": (pt, True),
         }
-        for kind, path in files.items():
-            policy = Policy(path)
+        actions = {}
+        for kind, (path, native) in files.items():
+            policy = Policy(path, native=native)
             policy.bind(env)
+            actions[kind] = policy.act(batch)
             times = []
             for k in range(INFERENCE_SAMPLES + 50):
                 start = time.perf_counter()
@@ -355,6 +361,8 @@ def _inference_p50_us() -> dict[str, float]:
     return {
         "inference_p50_us": out["pt"],
         "inference_onnx_p50_us": out["onnx"],
+        "inference_native_p50_us": out["native"],
+        "inference_native_max_abs_diff": float(np.abs(actions["native"] - actions["pt"]).max()),
         "inference_matmuls": len(record.calls),
         "inference_matmul_floor_us": floor,
         "inference_vs_floor": out["pt"] / floor,

@@ -173,6 +173,11 @@ def bench(
         ("G-SAC-2 inference p50 (1 obs)", f"{result['inference_p50_us']:.0f} us", "<= 100 us"),
         ("  the same policy as ONNX", f"{result['inference_onnx_p50_us']:.0f} us", "ONNX Runtime, 1 thread"),
         (
+            "  the same file, native runtime",
+            f"{result['inference_native_p50_us']:.0f} us",
+            f"hw eval --native; |a - TorchScript's| <= {result['inference_native_max_abs_diff']:.1e}",
+        ),
+        (
             f"  its {result['inference_matmuls']} matmuls alone",
             f"{result['inference_matmul_floor_us']:.0f} us",
             f"p50 {result['inference_vs_floor']:.2f}x this floor",

@@ -67,6 +67,10 @@ def eval_cmd(
         bool, typer.Option("--any-task", help="Score a policy on cells of a task other than the one it was trained on.")
     ] = False,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing results file.")] = False,
+    native: Annotated[
+        bool,
+        typer.Option(help="Act through the native runtime (G-SAC and M-SAC files; float-rounding apart, not bitwise)."),
+    ] = False,
 ) -> None:
     """Score policy files on a fixed suite; writes a results JSON and prints a summary table.
 
@@ -116,7 +120,7 @@ def eval_cmd(
         raise UserError(f"--workers must be >= 0, got {workers}")
     paths = _parse_policies(policy, policies or [])
     try:
-        loaded_by_path = {p: Policy(p) for p in set(paths.values())}
+        loaded_by_path = {p: Policy(p, native=native) for p in set(paths.values())}
     except PolicyError as err:
         raise UserError(str(err)) from None
     loaded = {t: loaded_by_path[p] for t, p in paths.items()}

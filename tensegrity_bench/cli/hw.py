@@ -45,6 +45,12 @@ def hw_eval_cmd(
         typer.Option(help="JSON-lines step log (default: the config's log.path, else beside the results file)."),
     ] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing results file.")] = False,
+    native: Annotated[
+        bool,
+        typer.Option(
+            help="Act through the native runtime (G-SAC and M-SAC files; no torch per step, float-rounding apart)."
+        ),
+    ] = False,
 ) -> None:
     """Run a policy at 50 Hz on the robot, with timing statistics; writes a results JSON marked hardware."""
     from tensegrity_bench.evaluation.results import write_results
@@ -57,7 +63,7 @@ def hw_eval_cmd(
         raise UserError(f"--duration must be in (0, 3600] s, got {duration}")
     robot = _config(config)
     try:
-        name = Policy(policy).meta.name or policy.stem
+        name = Policy(policy, native=native).meta.name or policy.stem
     except PolicyError as err:
         raise UserError(str(err)) from None
     out = out or Path("results") / f"hardware-{name}{'-twin' if twin else ''}.json"
@@ -66,7 +72,7 @@ def hw_eval_cmd(
     if log is None and not robot.log:  # hw_eval takes the config's [log] path where it names one
         log = out.with_name(out.stem + ".log.jsonl")
     try:
-        results = hw_eval(policy, config, task, duration, twin=twin, dry_run=dry_run, log_path=log)
+        results = hw_eval(policy, config, task, duration, twin=twin, dry_run=dry_run, log_path=log, native=native)
     except (PolicyError, RuntimeError) as err:
         raise UserError(str(err)) from None
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -65,6 +65,10 @@ def evaluate(
     if len(obs_modes) != 1:
         raise PolicyError("all policies of one evaluation must share an obs_mode (flat or graph)")
     obs_mode = obs_modes.pop()
+    runtimes = {p.runtime for p in policies.values()}
+    if len(runtimes) != 1:
+        raise PolicyError(f"all policies of one evaluation must share a runtime, got {', '.join(sorted(runtimes))}")
+    runtime = runtimes.pop()
     if workers is None:  # hooks run in this process
         workers = 0 if hooks != NO_HOOKS else max((os.cpu_count() or 1) - 1, 0)
 
@@ -84,7 +88,8 @@ def evaluate(
         seeds = [episode_seed(seed, index, k) for k in range(cell.episodes)]
         if episode_seeds is not None and cell.key in episode_seeds:
             seeds = list(episode_seeds[cell.key])
-        jobs.append(CellJob(cell, seeds, obs_mode, {task: str(policies[task].path) for task in needed}))
+        paths = {task: str(policies[task].path) for task in needed}
+        jobs.append(CellJob(cell, seeds, obs_mode, paths, native=runtime == "native"))
 
     cells = []
     with _one_torch_thread(), Runner(workers, hooks) as runner:
@@ -120,7 +125,7 @@ def evaluate(
         seed=seed,
         tbench_version=__version__,
         created=dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-        provenance=provenance(),
+        provenance={**provenance(), "policy_runtime": runtime},
         policy=PolicyRecord.of(main),
         primitives={task: PolicyRecord.of(p) for task, p in sorted(policies.items()) if task in suite.tasks()},
         cells=cells,

@@ -113,8 +113,9 @@ def reproduce(path: Path, workers: int | None = None) -> Reproduction:
             cell = replace(cell, morphology=source)
         cells.append(cell)
     policies: dict[str, Policy] = {}
+    native = (results.provenance or {}).get("policy_runtime") == "native"  # the runtime the file was made with
     for task, entry in results.primitives.items():
-        policy = Policy(entry.path)
+        policy = Policy(entry.path, native=native)
         if policy.sha256 != entry.sha256:
             raise PolicyError(f"{entry.path} is not the policy {path} was made with (SHA-256 differs)")
         policies[task] = policy

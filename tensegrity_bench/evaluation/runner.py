@@ -55,22 +55,24 @@ class _Local:
     """Runs batches of episodes in lockstep in this process, with its own policy copies."""
 
     def __init__(self, hooks: Hooks = NO_HOOKS) -> None:
-        self._policies: dict[str, Any] = {}
+        self._policies: dict[tuple[str, bool], Any] = {}
         self.hooks = hooks
 
-    def _policy(self, path: str) -> Any:
-        if path not in self._policies:
+    def _policy(self, path: str, native: bool) -> Any:
+        if (path, native) not in self._policies:
             from tensegrity_bench.policy import Policy
 
-            self._policies[path] = Policy(path)
-        return self._policies[path]
+            self._policies[path, native] = Policy(path, native=native)
+        return self._policies[path, native]
 
-    def run(self, cell: Cell, seeds: list[int], obs_mode: str, policy_paths: dict[str, str]) -> list[dict[str, Any]]:
-        """Every episode of ``seeds``; per step, one batched call per primitive in use."""
+    def run(
+        self, cell: Cell, seeds: list[int], obs_mode: str, policy_paths: dict[str, str], native: bool = False
+    ) -> list[dict[str, Any]]:
+        """Every episode of ``seeds``; per step, one batched call per primitive in use (``native``: its runtime)."""
         episodes = [Episode(cell, s, obs_mode, hooks=self.hooks) for s in seeds]
         if not episodes:
             return []
-        policies = {primitive: self._policy(path) for primitive, path in policy_paths.items()}
+        policies = {primitive: self._policy(path, native) for primitive, path in policy_paths.items()}
         for policy in policies.values():
             policy.bind(episodes[0].env)
         for ep in episodes:
@@ -158,12 +160,16 @@ def _worker_error(*payload: Any) -> Exception:
 
 @dataclass(frozen=True)
 class CellJob:
-    """What the runner needs to run one cell: its episode seeds and the policy file per primitive."""
+    """What the runner needs to run one cell: its episode seeds and the policy file per primitive.
+
+    ``native``: the policies act through the native runtime (``Policy(path, native=True)``).
+    """
 
     cell: Cell
     seeds: list[int]
     obs_mode: str
     policy_paths: dict[str, str]
+    native: bool = False
 
     def shards(self) -> list[list[int]]:
         return [self.seeds[k::SHARDS] for k in range(SHARDS)]
@@ -176,7 +182,7 @@ def _batches(jobs: list[CellJob]) -> list[tuple[int, int]]:
 
 def _batch_args(jobs: list[CellJob], i: int, k: int) -> tuple[Any, ...]:
     job = jobs[i]
-    return job.cell, job.shards()[k], job.obs_mode, job.policy_paths
+    return job.cell, job.shards()[k], job.obs_mode, job.policy_paths, job.native
 
 
 class Runner:

@@ -181,7 +181,7 @@ def report(
     from matplotlib.figure import Figure
 
     cell = hw_results.cells[0]
-    policy = Policy(hw_results.policy.path)
+    policy = Policy(hw_results.policy.path, native=hw_results.provenance.get("policy_runtime") == "native")
     kwargs: dict[str, Any] = {
         "task": cell.task,
         "bars": policy.meta.bars,

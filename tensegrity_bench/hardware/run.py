@@ -68,9 +68,14 @@ def hw_eval(
     dry_run: bool = False,
     log_path: Path | None = None,
     stop: threading.Event | None = None,
+    native: bool = False,
 ) -> Results:
-    """Run one trial and return its results record (see module docstring)."""
-    policy = Policy(policy_path)
+    """Run one trial and return its results record (see module docstring).
+
+    ``native``: the policy in the native runtime (:mod:`tensegrity_bench.native_policy`); the
+    results' provenance names the runtime that acted (``policy_runtime``).
+    """
+    policy = Policy(policy_path, native=native)
     probe = load_config(config_path)
     actuators = list(load_morphology(probe.bars).graph["actuators"])
     config = load_config(config_path, actuators)
@@ -199,5 +204,6 @@ def _results(
         # A virtual bus reaches no robot: whatever answered on it (sim-robot) is a twin.
         hardware=True, twin=twin or config.interface == "virtual",
         tbench_version=__version__, created=dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-        provenance=provenance(), policy=PolicyRecord.of(policy), timing=timing, cells=[cell],
+        provenance={**provenance(), "policy_runtime": policy.runtime}, policy=PolicyRecord.of(policy),
+        timing=timing, cells=[cell],
     )  # fmt: skip
