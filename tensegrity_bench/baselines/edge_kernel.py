@@ -165,32 +165,15 @@ if njit is not None:
     )
 
 
-def _threads(batch: int) -> int:
-    """Threads for the kernels: as many as torch's ops use, at most one per sample; numba's pool set to them."""
+def _run(rows: Any, parallel: Any, batch: int, *args: Any) -> None:
+    """``rows(0, batch, *args)``, or ``parallel`` on as many of numba's threads as torch's ops use (<= batch)."""
     threads = min(torch.get_num_threads(), batch, numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
-    if threads > 1 and numba.get_num_threads() != threads:
+    if threads < 2:
+        rows(0, batch, *args)
+        return
+    if numba.get_num_threads() != threads:
         numba.set_num_threads(threads)
-    return threads
-
-
-def _forward(*args: Any) -> None:
-    """The forward on ``_forward_rows``'s arrays (less ``lo``, ``hi``), on :func:`_threads` threads."""
-    batch = args[-2].shape[0]  # out: [B, V, d_h]
-    threads = _threads(batch)
-    if threads > 1:
-        _forward_parallel(threads, *args)
-    else:
-        _forward_rows(0, batch, *args)
-
-
-def _backward(*args: Any) -> None:
-    """The backward on ``_backward_rows``'s arrays (less ``lo``, ``hi``), on :func:`_threads` threads."""
-    batch = args[0].shape[0]  # grad: [B, V, d_h]
-    threads = _threads(batch)
-    if threads > 1:
-        _backward_parallel(threads, *args)
-    else:
-        _backward_rows(0, batch, *args)
+    parallel(threads, *args)
 
 
 def edge_sum(
@@ -237,7 +220,8 @@ def _run_forward(
     out = torch.empty((*recv.shape[:2], hidden), dtype=recv.dtype)
     mask = torch.empty((*edges.shape[:2], hidden) if keep_mask else (0, 0, 0), dtype=torch.bool)
     w_t = w_e.detach().t().contiguous()
-    _forward(rp, sp, s0, bias_np, edges.numpy(), w_t.numpy(), sender.numpy(), k, out.numpy(), mask.numpy())
+    args = (rp, sp, s0, bias_np, edges.numpy(), w_t.numpy(), sender.numpy(), k, out.numpy(), mask.numpy())
+    _run(_forward_rows, _forward_parallel, out.shape[0], *args)
     return out, mask, edges
 
 
@@ -277,7 +261,8 @@ class FusedEdgeSum(torch.autograd.Function):
         gr = _parts(g_recv, hidden)
         gs, s0 = (gr, 1) if g_send is None else (_parts(g_send, hidden), 0)
         g_et = torch.empty(mask.shape, dtype=grad.dtype)
-        _backward(grad.numpy(), mask.numpy(), ctx.sender, ctx.k, gr, gs, s0, g_et.numpy())
+        args = (grad.numpy(), mask.numpy(), ctx.sender, ctx.k, gr, gs, s0, g_et.numpy())
+        _run(_backward_rows, _backward_parallel, grad.shape[0], *args)
         # the sum autograd forms for the broadcast R + bias (sum_to: over the leading dims, kept, then viewed)
         wants_bias = ctx.needs_input_grad[2]  # False where bias is None
         g_bias = g_recv[..., :hidden].sum((0, 1), keepdim=True).view(hidden) if wants_bias else None
