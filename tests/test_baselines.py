@@ -96,49 +96,12 @@ def test_edge_sum_equals_its_torch_expression_in_both_layouts(one_projection: bo
         assert torch.equal(edge_kernel.edge_sum(*inputs, edges, w_e, plan.sender, plan.k), fused)
 
 
-def test_edge_kernels_split_over_threads_give_the_bits_of_one_thread() -> None:
-    """The batch split into chunks run in parallel (any count, one sample each included): the same
-    output, ReLU mask and gradients, bit for bit, as the one-thread loop; and through ``edge_sum``
-    with torch on two threads the same as on one."""
-    _, index, types, active = _graph(4)
-    plan = GraphPlan(index, active)
-    gen = torch.Generator().manual_seed(5)
-    batch, nodes, h = 7, 8, 16
-    edges = GraphFeaturizer(index, types)(torch.randn(batch, 6 * nodes + 2, generator=gen))[1]
-    edges = edges.index_select(1, plan.order).numpy()
-    rp = torch.randn(batch, nodes, 2, h, generator=gen).numpy()
-    bias, w_t = torch.randn(h, generator=gen).numpy(), torch.randn(4, h, generator=gen).numpy()
-    sender, grad = plan.sender.numpy(), torch.randn(batch, nodes, h, generator=gen).numpy()
-
-    def forward(chunks: int) -> tuple[np.ndarray, ...]:
-        out, mask = np.empty((batch, nodes, h), np.float32), np.empty((batch, nodes * plan.k, h), np.bool_)
-        args = (rp, rp, 1, bias, edges, w_t, sender, plan.k, out, mask)
-        edge_kernel._forward_parallel(chunks, *args) if chunks else edge_kernel._forward_rows(0, batch, *args)
-        g_proj, g_et = np.full((batch, nodes, 2, h), np.nan, np.float32), np.empty_like(mask, dtype=np.float32)
-        args = (grad, mask, sender, plan.k, g_proj, g_proj, 1, g_et)
-        edge_kernel._backward_parallel(chunks, *args) if chunks else edge_kernel._backward_rows(0, batch, *args)
-        return out, mask, g_proj, g_et
-
-    serial = forward(0)
-    assert not np.isnan(serial[2]).any()  # every gradient element written
-    for chunks in (2, 3, batch):
-        assert all(np.array_equal(a, b) for a, b in zip(forward(chunks), serial, strict=True))
-
-    both = torch.from_numpy(rp.reshape(batch, nodes, 2 * h)).requires_grad_(True)
-    w_e = torch.from_numpy(w_t.T.copy()).requires_grad_(True)
-    inputs = (both, None, torch.from_numpy(bias), torch.from_numpy(edges), w_e, plan.sender, plan.k)
-    threads = torch.get_num_threads()
-    results = []
-    try:
-        for n in (1, 2):
-            torch.set_num_threads(n)
-            out = edge_kernel.edge_sum(*inputs)
-            results.append((out.detach(), *torch.autograd.grad((out * torch.from_numpy(grad)).sum(), (both, w_e))))
-    finally:
-        torch.set_num_threads(threads)
-    assert all(torch.equal(a, b) for a, b in zip(*results, strict=True))
+def test_edge_kernel_takes_the_four_edge_features_it_is_written_for() -> None:
+    x = torch.zeros(2, 3, 8)
     with pytest.raises(ValueError, match="takes 4 edge features, got 3"):
-        edge_kernel.edge_sum(both, None, None, torch.zeros(batch, nodes * plan.k, 3), torch.zeros(h, 3), *inputs[-2:])
+        edge_kernel.edge_sum(
+            x, None, None, torch.zeros(2, 3, 3), torch.zeros(4, 3), torch.zeros(3, dtype=torch.long), 1
+        )
 
 
 def _random_buffer(terminal_share: float = 0.0) -> ReplayBuffer:

@@ -19,9 +19,11 @@ as the GEMM accumulates them; with the one-hot edge types only the distance's pr
 so results were bit-identical to the torch expression on the machines tested (the tests check
 outputs and gradients to float tolerance, and whole SAC updates).
 
-Each sample's rows are its own, so where torch runs on more than one thread the kernels split the
-batch over as many of numba's threads (``parallel=True``): the same operations on each element, so
-the same bits as on one thread (a test checks).
+The loops run on the calling thread. Splitting the batch over numba's threads (``parallel=True``,
+the same bits) was measured and left out: numba's OpenMP pool is not torch's, and once it had run,
+the torch work of the same process (the rest of the update, another algorithm's loop in ``tbench
+bench``) ran 1.2-1.4x slower in the runs measured, for no reliable gain of the update itself on a
+2-core machine.
 
 numba compiles the loops on first use (cached on disk, ``cache=True``); the torch expression
 (``networks._edge_sum``) stays the reference path and is used wherever this one does not apply (no
@@ -38,10 +40,8 @@ import torch
 D_E = 4  # the edge features the loops are written for (the graph observation's: distance, one-hot type)
 
 njit: Any
-prange: Any = range
 try:
-    import numba
-    from numba import njit, prange
+    from numba import njit
 except ImportError:  # the torch path still works; ``available()`` says which one runs
     njit = None
 
@@ -51,9 +51,7 @@ def available() -> bool:
     return njit is not None
 
 
-def _forward_rows(
-    lo: int,
-    hi: int,
+def _forward(
     rp: np.ndarray,
     sp: np.ndarray,
     s0: int,
@@ -65,19 +63,19 @@ def _forward_rows(
     out: np.ndarray,
     mask: np.ndarray,
 ) -> None:
-    # Samples lo..hi-1. R_i is rp[b, i, 0] (+ bias where it has d_h entries), P_j is sp[b, j, s0]: rp
-    # and sp are [B, V, parts, d_h], so the two halves of one projection are read in place, each row
-    # a contiguous array (a column offset inside a row would defeat vectorization). Each edge is one
-    # pass over its d_h lanes (d_e = 4, its four products summed left to right, as in the GEMM), which
-    # LLVM vectorizes; the ReLU's zero is a float32, so no lane widens to float64. An empty ``mask``
-    # is not written (inference, no backward).
+    # R_i is rp[b, i, 0] (+ bias where it has d_h entries), P_j is sp[b, j, s0]: rp and sp are
+    # [B, V, parts, d_h], so the two halves of one projection are read in place, each row a contiguous
+    # array (a column offset inside a row would defeat vectorization). Each edge is one pass over its
+    # d_h lanes (d_e = 4, its four products summed left to right, as in the GEMM), which LLVM
+    # vectorizes; the ReLU's zero is a float32, so no lane widens to float64. An empty ``mask`` is not
+    # written (inference, no backward).
     nodes, hidden = out.shape[1], out.shape[2]
     zero = np.float32(0.0)
     has_bias, has_mask = bias.shape[0] == hidden, mask.shape[0] == out.shape[0]
     r = np.empty(hidden, dtype=out.dtype)  # the receiver's term
     acc = np.empty(hidden, dtype=out.dtype)  # the receiver's sum
     w0, w1, w2, w3 = w_t[0], w_t[1], w_t[2], w_t[3]
-    for b in range(lo, hi):
+    for b in range(out.shape[0]):
         for i in range(nodes):
             row = rp[b, i, 0]
             if has_bias:
@@ -107,9 +105,7 @@ def _forward_rows(
                 o[c] = acc[c]
 
 
-def _backward_rows(
-    lo: int,
-    hi: int,
+def _backward(
     grad: np.ndarray,
     mask: np.ndarray,
     sender: np.ndarray,
@@ -119,14 +115,14 @@ def _backward_rows(
     s0: int,
     g_et: np.ndarray,
 ) -> None:
-    # Samples lo..hi-1: g_recv into gr[b, i, 0], g_send summed into gs[b, j, s0]; layouts as in _forward_rows
-    nodes, hidden = grad.shape[1], grad.shape[2]
-    for b in range(lo, hi):
+    # g_recv into gr[b, i, 0], g_send summed into gs[b, j, s0]; layouts as in _forward
+    batch, nodes, hidden = grad.shape
+    for b in range(batch):
         for j in range(gs.shape[1]):
             p = gs[b, j, s0]
             for c in range(hidden):
                 p[c] = 0.0
-    for b in range(lo, hi):
+    for b in range(batch):
         for i in range(nodes):
             g = grad[b, i]
             row = gr[b, i, 0]
@@ -144,36 +140,9 @@ def _backward_rows(
                     p[c] += x
 
 
-# Each sample's rows are its own, so the samples run in any order, or at once, to the same bits:
-# these split the batch into ``chunks`` (one per thread) and run them in parallel.
-def _forward_parallel(chunks, rp, sp, s0, bias, e, w_t, sender, k, out, mask):  # type: ignore[no-untyped-def]
-    batch = out.shape[0]
-    for c in prange(chunks):
-        _forward_rows(c * batch // chunks, (c + 1) * batch // chunks, rp, sp, s0, bias, e, w_t, sender, k, out, mask)
-
-
-def _backward_parallel(chunks, grad, mask, sender, k, gr, gs, s0, g_et):  # type: ignore[no-untyped-def]
-    batch = grad.shape[0]
-    for c in prange(chunks):
-        _backward_rows(c * batch // chunks, (c + 1) * batch // chunks, grad, mask, sender, k, gr, gs, s0, g_et)
-
-
 if njit is not None:
-    _forward_rows, _backward_rows = (njit(cache=True, boundscheck=False)(f) for f in (_forward_rows, _backward_rows))
-    _forward_parallel, _backward_parallel = (
-        njit(cache=True, boundscheck=False, parallel=True)(f) for f in (_forward_parallel, _backward_parallel)
-    )
-
-
-def _run(rows: Any, parallel: Any, batch: int, *args: Any) -> None:
-    """``rows(0, batch, *args)``, or ``parallel`` on as many of numba's threads as torch's ops use (<= batch)."""
-    threads = min(torch.get_num_threads(), batch, numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
-    if threads < 2:
-        rows(0, batch, *args)
-        return
-    if numba.get_num_threads() != threads:
-        numba.set_num_threads(threads)
-    parallel(threads, *args)
+    _forward = njit(cache=True, boundscheck=False)(_forward)
+    _backward = njit(cache=True, boundscheck=False)(_backward)
 
 
 def edge_sum(
@@ -220,8 +189,7 @@ def _run_forward(
     out = torch.empty((*recv.shape[:2], hidden), dtype=recv.dtype)
     mask = torch.empty((*edges.shape[:2], hidden) if keep_mask else (0, 0, 0), dtype=torch.bool)
     w_t = w_e.detach().t().contiguous()
-    args = (rp, sp, s0, bias_np, edges.numpy(), w_t.numpy(), sender.numpy(), k, out.numpy(), mask.numpy())
-    _run(_forward_rows, _forward_parallel, out.shape[0], *args)
+    _forward(rp, sp, s0, bias_np, edges.numpy(), w_t.numpy(), sender.numpy(), k, out.numpy(), mask.numpy())
     return out, mask, edges
 
 
@@ -261,8 +229,7 @@ class FusedEdgeSum(torch.autograd.Function):
         gr = _parts(g_recv, hidden)
         gs, s0 = (gr, 1) if g_send is None else (_parts(g_send, hidden), 0)
         g_et = torch.empty(mask.shape, dtype=grad.dtype)
-        args = (grad.numpy(), mask.numpy(), ctx.sender, ctx.k, gr, gs, s0, g_et.numpy())
-        _run(_backward_rows, _backward_parallel, grad.shape[0], *args)
+        _backward(grad.numpy(), mask.numpy(), ctx.sender, ctx.k, gr, gs, s0, g_et.numpy())
         # the sum autograd forms for the broadcast R + bias (sum_to: over the leading dims, kept, then viewed)
         wants_bias = ctx.needs_input_grad[2]  # False where bias is None
         g_bias = g_recv[..., :hidden].sum((0, 1), keepdim=True).view(hidden) if wants_bias else None
