@@ -30,6 +30,7 @@ try:
     from numba import njit
 except ImportError:  # NativePolicy says so in one line
     njit = None
+
 LAYER_BLOCKS = 8  # per message layer: W_r, W_s, W_e, b_1, U_v, (U_m W_2), b_u, U_m b_2
 HEAD_BLOCKS = 6  # head: W_src, W_dst, W_e, b, w_mu, b_mu
 
