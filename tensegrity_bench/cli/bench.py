@@ -175,7 +175,7 @@ def bench(
         (
             "  the same file, native runtime",
             f"{result['inference_native_p50_us']:.0f} us",
-            f"hw eval --native; |a - TorchScript's| <= {result['inference_native_max_abs_diff']:.1e}",
+            f"eval --native; |a - TorchScript's| <= {result['inference_native_max_abs_diff']:.1e}",
         ),
         (
             f"  its {result['inference_matmuls']} matmuls alone",

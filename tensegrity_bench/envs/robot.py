@@ -80,7 +80,7 @@ class TorqueSpeedLimit:
         """``substeps`` physics steps from a state after ``mj_step1``, the limit set before each.
 
         The velocity and force-limit arrays are views of MuJoCo's buffers, fetched once: each
-        fetch builds a new numpy view (~1.2 µs a substep for the two), more than their arithmetic.
+        fetch builds a new numpy view (~1.2 µs a substep for the two, beside ~3 µs for the ufuncs).
         """
         velocity, lower = data.actuator_velocity, model.actuator_forcerange[:, 0]
         step1, step2 = mujoco.mj_step1, mujoco.mj_step2
