@@ -190,7 +190,7 @@ class NativePolicy:
                 self.params, self.layout = self._graph_blocks(arrays)
             elif obs_mode == "flat" and algo == "m-sac":
                 self.params, self.layout = self._mlp_blocks(arrays)
-                self.act_dim = int(arrays["net.4.bias"].shape[0]) // 2
+                self.act_dim = int(self.layout[-1, 2])  # the mu bias block: [1, A]
             else:
                 raise NativePolicyError(
                     f"{name}: the native runtime runs G-SAC and M-SAC files, not a {obs_mode} {algo!r} one"

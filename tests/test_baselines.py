@@ -242,6 +242,7 @@ def test_adam_step_refuses_optimizers_it_cannot_fuse() -> None:
 def test_fused_edge_block_is_skipped_where_it_does_not_apply() -> None:
     x = torch.zeros(2, 3, 4)
     assert edge_kernel.applies(x, x) and not edge_kernel.applies(x.double(), x)
+    assert not edge_kernel.applies(torch.zeros(2, 3, 3), x)  # the loops are written for 4 edge features
 
 
 def test_graph_actor_is_size_agnostic_and_featurizer_matches_env() -> None:

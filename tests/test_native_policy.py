@@ -11,6 +11,7 @@ import torch
 
 from tensegrity_bench.baselines.networks import GraphActor, MLPActor
 from tensegrity_bench.baselines.sac import ExportedFlatPolicy, ExportedGraphPolicy
+from tensegrity_bench.evaluation.runner import _stack
 from tensegrity_bench.policy import Policy, PolicyError, PolicyMeta, save_policy
 
 
@@ -24,12 +25,6 @@ def _observations(env: gym.Env, count: int) -> list:
         for _ in range(int(rng.integers(1, 8))):
             obs, *_ = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
     return out
-
-
-def _stack(observations: list) -> dict[str, np.ndarray] | np.ndarray:
-    if isinstance(observations[0], dict):
-        return {k: np.stack([o[k] for o in observations]) for k in observations[0]}
-    return np.stack(observations)
 
 
 @pytest.mark.parametrize(("layers", "hidden"), [(1, 32), (2, 128), (3, 64)])

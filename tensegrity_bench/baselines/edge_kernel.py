@@ -238,6 +238,7 @@ class FusedEdgeSum(torch.autograd.Function):
         return g_recv, g_send, g_bias, None, g_w, None, None
 
 
-def applies(*tensors: torch.Tensor) -> bool:
-    """Whether the compiled block takes these inputs: numba present, float32 tensors on the CPU."""
-    return available() and all(t.device.type == "cpu" and t.dtype == torch.float32 for t in tensors)
+def applies(edges: torch.Tensor, *tensors: torch.Tensor) -> bool:
+    """Whether the compiled block takes these inputs: numba present, float32 tensors on the CPU, 4 edge features."""
+    on_cpu = all(t.device.type == "cpu" and t.dtype == torch.float32 for t in (edges, *tensors))
+    return available() and on_cpu and edges.shape[-1] == D_E

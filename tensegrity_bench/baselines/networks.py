@@ -66,14 +66,14 @@ class MessageLayer(nn.Module):
         w_r, w_s, w_e = self.msg1.weight.split([d, d, e.shape[-1]], dim=1)
         if batch >= FOLD_MIN_BATCH:  # one matmul for both roles: [W_r; W_s]
             both = F.linear(v, torch.cat([w_r, w_s], dim=0))
-            if fused and edge_kernel.applies(both, e, w_e):  # its halves and the bias read in place
+            if fused and edge_kernel.applies(e, both, w_e):  # its halves and the bias read in place
                 summed = edge_kernel.edge_sum(both, None, b1, e, w_e, plan.sender, plan.k)
             else:
                 recv, send = both.split(h, dim=-1)
                 summed = _edge_sum(recv + b1, send, e, w_e, plan)
         else:
             recv, send = F.linear(v, w_r, b1), F.linear(v, w_s)
-            if fused and edge_kernel.applies(recv, send, e, w_e):
+            if fused and edge_kernel.applies(e, recv, send, w_e):
                 summed = edge_kernel.edge_sum(recv, send, None, e, w_e, plan.sender, plan.k)
             else:
                 summed = _edge_sum(recv, send, e, w_e, plan)
