@@ -23,8 +23,9 @@ from torch.nn import functional as F
 
 from tensegrity_bench import __version__
 from tensegrity_bench.baselines import device as devices
-from tensegrity_bench.baselines import grads, rundir
+from tensegrity_bench.baselines import grads, matmul, rundir
 from tensegrity_bench.baselines.graph_batch import GraphFeaturizer
+from tensegrity_bench.baselines.matmul import Matmul
 from tensegrity_bench.baselines.networks import GraphActor, GraphPlan, MLPActor, TwinCritic
 from tensegrity_bench.baselines.replay import ReplayBuffer
 from tensegrity_bench.baselines.rundir import Bars, Fraction, Layers
@@ -59,6 +60,7 @@ class SACConfig:
     threads: PositiveInt = 2  # torch threads
     device: str = "cpu"  # where the networks train: cpu or cuda[:N] (config.json files before it lack it: cpu)
     compile: bool = False  # m-sac on the CPU: the update through torch.compile, faster, other bits (compiled)
+    matmul: Matmul = "blas"  # the CPU's fp32 products on torch's BLAS or on oneDNN (other bits; matmul module)
     tbench_version: str = field(default=__version__)
 
 
@@ -144,6 +146,10 @@ class SACAgent:
         self._update: Callable[[tuple[torch.Tensor, ...]], dict[str, torch.Tensor]] = self._update_eager
         if config.compile:
             self._update = compiled(self._update_eager, config)
+        try:
+            matmul.check(config.matmul, config.device)
+        except ValueError as err:
+            raise ValueError(f"matmul: {err}") from None
 
     def policy_module(self) -> torch.jit.ScriptModule:
         """The policy-file module (deterministic tanh(mu)) on the CPU, scripted once.
@@ -366,8 +372,20 @@ def train(
     """Train, writing curve.csv and checkpoints into ``run``; returns the exported policy path.
 
     ``on_progress(step, steps_per_s, recent_return)`` is called after every episode; ``tensorboard``:
-    a folder for TensorBoard event files (``DIR/<run name>``) with the curve's figures.
+    a folder for TensorBoard event files (``DIR/<run name>``) with the curve's figures. Every matrix
+    product of the run, acting and updating, runs on ``config.matmul``'s library.
     """
+    with matmul.products(config.matmul):
+        return _train(config, run, resume, on_progress, tensorboard)
+
+
+def _train(
+    config: SACConfig,
+    run: Path,
+    resume: bool,
+    on_progress: Callable[[int, float, float | None], None] | None,
+    tensorboard: Path | None,
+) -> Path:
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     where = {"bars": config.bars, "morphology": config.morphology}

@@ -6,12 +6,15 @@ import contextlib
 import dataclasses
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from tensegrity_bench.cli.errors import UserError, check_writable_dir
 from tensegrity_bench.cli.progress import progress_bar
+
+if TYPE_CHECKING:
+    from tensegrity_bench.baselines.matmul import Matmul
 
 ALGOS = ("g-sac", "m-sac", "ppo", "td3")
 
@@ -79,6 +82,13 @@ def train(
             help="M-SAC on the CPU: its update through torch.compile (faster; other bits than eager, see README).",
         ),
     ] = False,
+    matmul: Annotated[
+        str | None,
+        typer.Option(
+            help="SAC on the CPU: its fp32 matrix products on blas (torch's BLAS, default) or onednn (faster on"
+            " AVX-512 AMD CPUs; other bits, see README); with --resume, the run's own.",
+        ),
+    ] = None,
     checkpoint_minutes: Annotated[float, typer.Option(help="Minutes between checkpoints.")] = 5.0,
     tensorboard: Annotated[
         Path | None,
@@ -135,6 +145,11 @@ def train(
         run = resume
         if compiled and not getattr(config, "compile", False):
             raise UserError(f"--compile with --resume {resume}: a run keeps the update it started with (config.json)")
+        if matmul is not None and matmul != getattr(config, "matmul", "blas"):
+            raise UserError(
+                f"--matmul {matmul} with --resume {resume}: a run keeps the products it started with"
+                f" ({getattr(config, 'matmul', 'blas')}, config.json)"
+            )
         if config.task not in TASKS:
             raise UserError(
                 f"--resume {resume}: its task {config.task!r} is not registered (a plugin's task needs the plugin:"
@@ -178,6 +193,16 @@ def train(
                 check_compile(algo, device or "cpu")
             except ValueError as err:
                 raise UserError(f"--compile: {err}") from None
+        products: Matmul = "blas"
+        if matmul is not None:
+            from tensegrity_bench.baselines.matmul import check as check_matmul
+
+            if algo not in ("g-sac", "m-sac"):
+                raise UserError(f"--matmul: SAC's products (g-sac, m-sac) only, got {algo}")
+            try:
+                products = check_matmul(matmul, device or "cpu")
+            except ValueError as err:
+                raise UserError(f"--matmul: {err}") from None
         steps = 100_000 if steps is None else steps
         if steps < 1:
             raise UserError(f"--steps must be >= 1, got {steps}")
@@ -215,7 +240,7 @@ def train(
             **({} if device is None else {"device": device}),
         }
         if algo in ("g-sac", "m-sac"):
-            config = SACConfig(layers=layers, compile=compiled, **common)
+            config = SACConfig(layers=layers, compile=compiled, matmul=products, **common)
         else:
             config = SB3Config(**common)
         try:
