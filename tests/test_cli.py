@@ -205,15 +205,28 @@ def test_bench_prints_every_figure(monkeypatch: pytest.MonkeyPatch, capsys) -> N
     assert out["msac_compiled_steps_per_s"] > 0  # a C++ compiler is here, as CI's set-up makes sure
     compiled = out["msac_compiled_steps_per_s"]
     assert out["msac_compiled_vs_msac"] == pytest.approx(compiled / out["msac_steps_per_s"])
+    onednn = ("gsac2_onednn_steps_per_s", "gsac2_onednn_vs_sb3_sac", "gsac2_onednn_vs_gsac2")
+    onednn += ("gsac2_matmul_floor_onednn_ms", "gsac2_floor_blas_vs_onednn", "gsac2_vs_sb3_sac_at_floor_onednn")
+    if training._onednn_here():  # an AVX-512 CPU: the seventh side and the floor on oneDNN
+        assert all(out[k] > 0 for k in onednn)
+        assert out["gsac2_onednn_vs_gsac2"] == pytest.approx(out["gsac2_onednn_steps_per_s"] / out["gsac2_steps_per_s"])
+        floor_ratio = out["gsac2_matmul_floor_ms"] / out["gsac2_matmul_floor_onednn_ms"]
+        assert out["gsac2_floor_blas_vs_onednn"] == pytest.approx(floor_ratio)
+    else:
+        assert all(out[k] is None for k in onednn)
     monkeypatch.setattr(training, "measure", lambda *args: out)  # the table shows the same figures
     assert run_cli(["bench"], monkeypatch) == 0
     table = capsys.readouterr().out
     assert f"{out['gsac2_vs_sb3_sac_at_floor']:.2f}x" in table and f"{out['inference_p50_us']:.0f} us" in table
     assert f"{out['msac_compiled_vs_msac']:.2f}x eager M-SAC" in table
+    if out["gsac2_onednn_vs_gsac2"] is not None:
+        assert f"{out['gsac2_onednn_vs_gsac2']:.2f}x on the BLAS" in table
     absent = dict(out, msac_compiled_steps_per_s=None, msac_compiled_vs_sb3_sac=None, msac_compiled_vs_msac=None)
+    absent.update(dict.fromkeys(onednn))
     monkeypatch.setattr(training, "measure", lambda *args: absent)
     assert run_cli(["bench"], monkeypatch) == 0
-    assert "not here (CPU, C++ compiler)" in capsys.readouterr().out
+    table = capsys.readouterr().out
+    assert "not here (CPU, C++ compiler)" in table and "not here (needs AVX-512)" in table
     assert out["machine"]["cores"] >= 1 and out["machine"]["cpu"] and out["device"] == "cpu"
     assert run_cli(["bench", "--steps", "0"], monkeypatch) == 2
     assert "--steps and --threads must be >= 1" in capsys.readouterr().err

@@ -44,6 +44,8 @@ import torch
 from threadpoolctl import threadpool_limits
 from torch.utils._python_dispatch import TorchDispatchMode
 
+from tensegrity_bench.baselines import matmul
+from tensegrity_bench.baselines.matmul import Matmul
 from tensegrity_bench.baselines.replay import ReplayBuffer
 from tensegrity_bench.baselines.sac import SACAgent, SACConfig, check_compile, export
 from tensegrity_bench.bench import machine
@@ -62,10 +64,19 @@ class _SACLoop:
     """
 
     def __init__(
-        self, algo: str, steps: int, naive: bool = False, fused: bool = True, device: str = "cpu", compile: bool = False
+        self,
+        algo: str,
+        steps: int,
+        naive: bool = False,
+        fused: bool = True,
+        device: str = "cpu",
+        compile: bool = False,
+        products: Matmul = "blas",
     ) -> None:
         self.env = gym.make(ENV_ID, bars=3)
-        self.agent = SACAgent(SACConfig(algo=algo, device=device, compile=compile), self.env, naive=naive)
+        config = SACConfig(algo=algo, device=device, compile=compile, matmul=products)
+        self.agent = SACAgent(config, self.env, naive=naive)
+        self.products = products
         if algo == "g-sac":
             actor: Any = self.agent.actor
             actor.actor.fused &= fused
@@ -82,6 +93,10 @@ class _SACLoop:
         self.seconds += time.perf_counter() - start
 
     def _steps(self, n: int) -> None:
+        with matmul.products(self.products):  # as sac.train runs its loop
+            self._run_steps(n)
+
+    def _run_steps(self, n: int) -> None:
         env, buffer = self.env, self.buffer
         for _ in range(n):
             action = self.agent.act(self.obs, deterministic=False)
@@ -244,6 +259,14 @@ def _update_floor(steps: int, threads: int) -> dict[str, Any]:
     floor_bf16 = _replay(bf16, samples)
     with threadpool_limits(limits=threads, user_api="blas"):
         floor_numpy = _replay([(_numpy_product(func, args), (), {}) for func, args, _ in record.calls], samples)
+    onednn: dict[str, float | None] = dict.fromkeys(("gsac2_matmul_floor_onednn_ms", "gsac2_floor_blas_vs_onednn"))
+    if _onednn_here():
+        with matmul.products("onednn"):
+            floor_onednn = _replay(record.calls, samples)
+        onednn = {
+            "gsac2_matmul_floor_onednn_ms": 1e3 * floor_onednn,
+            "gsac2_floor_blas_vs_onednn": floor / floor_onednn,
+        }
     return {
         "gsac2_update_ms": 1e3 * update,
         "gsac2_update_matmuls": len(record.calls),
@@ -257,8 +280,18 @@ def _update_floor(steps: int, threads: int) -> dict[str, Any]:
         "gsac2_floor_fp32_vs_bf16": floor / floor_bf16,
         "gsac2_matmul_floor_numpy_ms": 1e3 * floor_numpy,
         "gsac2_floor_torch_vs_numpy": floor / floor_numpy,
+        **onednn,
         **_blas_names(),
     }
+
+
+def _onednn_here() -> bool:
+    """Whether ``matmul.check`` lets the update's products run on oneDNN on this CPU."""
+    try:
+        matmul.check("onednn", "cpu")
+    except ValueError:
+        return False
+    return True
 
 
 def _bf16(x: Any) -> Any:
@@ -375,7 +408,9 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
     ``device`` is where the training sides run (every side on the same one); the matmul floor
     and the policy-file inference are CPU figures whatever it is. M-SAC's compiled update
     (``SACConfig.compile``, other bits) is a sixth side where it runs (the CPU, a C++ compiler; it
-    compiles in the warm-up); elsewhere its keys are None.
+    compiles in the warm-up), and G-SAC-2 with its products on oneDNN (``SACConfig.matmul``, other
+    bits) a seventh where ``matmul.check`` allows it (the CPU, AVX-512, no rounding to bf16), beside
+    the floor's replay on oneDNN; elsewhere their keys are None.
     """
     torch.set_num_threads(threads)
     sides: dict[str, Any] = {
@@ -390,6 +425,8 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
         sides["msac_compiled"] = _SACLoop("m-sac", steps, device=device, compile=True)
     except ValueError:
         pass
+    if device == "cpu" and _onednn_here():
+        sides["gsac2_onednn"] = _SACLoop("g-sac", steps, products="onednn")
     out: dict[str, Any] = {f"{name}_steps_per_s": rate for name, rate in _interleaved(sides, steps).items()}
     out["env_step_ms"] = 1e3 * sides["gsac2"].env_seconds / steps
     del sides
@@ -406,10 +443,14 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
     compiled = out.setdefault("msac_compiled_steps_per_s", None)
     out["msac_compiled_vs_sb3_sac"] = None if compiled is None else compiled / out["sb3_sac_steps_per_s"]
     out["msac_compiled_vs_msac"] = None if compiled is None else compiled / out["msac_steps_per_s"]
+    onednn = out.setdefault("gsac2_onednn_steps_per_s", None)
+    out["gsac2_onednn_vs_sb3_sac"] = None if onednn is None else onednn / out["sb3_sac_steps_per_s"]
+    out["gsac2_onednn_vs_gsac2"] = None if onednn is None else onednn / out["gsac2_steps_per_s"]
     # the most gsac2_vs_sb3_sac can be here with the update's matmuls at their floor and all else free
-    for key in ("", "_bf16", "_numpy"):
-        at_floor = 1e3 / (out["env_step_ms"] + out[f"gsac2_matmul_floor{key}_ms"])
-        out[f"gsac2_vs_sb3_sac_at_floor{key}"] = at_floor / out["sb3_sac_steps_per_s"]
+    for key in ("", "_bf16", "_numpy", "_onednn"):
+        floor = out[f"gsac2_matmul_floor{key}_ms"]
+        at_floor = None if floor is None else 1e3 / (out["env_step_ms"] + floor) / out["sb3_sac_steps_per_s"]
+        out[f"gsac2_vs_sb3_sac_at_floor{key}"] = at_floor
     out["steps"], out["threads"], out["device"] = steps, threads, device
     out["machine"] = machine()
     return out

@@ -141,6 +141,13 @@ def bench(
             if result["msac_compiled_vs_msac"] is None
             else f"{result['msac_compiled_vs_msac']:.2f}x eager M-SAC; other bits",
         ),
+        (
+            "  G-SAC-2 on oneDNN (--matmul onednn) / SB3 SAC",
+            "-" if result["gsac2_onednn_vs_sb3_sac"] is None else f"{result['gsac2_onednn_vs_sb3_sac']:.2f}x",
+            "not here (needs AVX-512)"
+            if result["gsac2_onednn_vs_gsac2"] is None
+            else f"{result['gsac2_onednn_vs_gsac2']:.2f}x on the BLAS; other bits",
+        ),
         ("G-SAC-2 update (median)", f"{result['gsac2_update_ms']:.2f} ms", ""),
         (
             f"  its {result['gsac2_update_matmuls']} matmuls alone",
@@ -163,6 +170,16 @@ def bench(
             f"{result['gsac2_matmul_floor_numpy_ms']:.2f} ms",
             f"torch's ({result['torch_blas']}) {result['gsac2_floor_torch_vs_numpy']:.2f}x its time; "
             f"at most {result['gsac2_vs_sb3_sac_at_floor_numpy']:.2f}x SB3 SAC at it",
+        ),
+        (
+            "  its matmuls on oneDNN (--matmul onednn)",
+            "-"
+            if result["gsac2_matmul_floor_onednn_ms"] is None
+            else f"{result['gsac2_matmul_floor_onednn_ms']:.2f} ms",
+            "not here"
+            if result["gsac2_floor_blas_vs_onednn"] is None
+            else f"torch's BLAS {result['gsac2_floor_blas_vs_onednn']:.2f}x its time; "
+            f"at most {result['gsac2_vs_sb3_sac_at_floor_onednn']:.2f}x SB3 SAC at it",
         ),
         ("G-SAC-2 update, hand-written", f"{result['gsac2_hand_update_ms']:.2f} ms", ""),
         ("  autograd's, interleaved", f"{result['gsac2_autograd_update_ms']:.2f} ms", "same bits"),
