@@ -3,11 +3,13 @@
 Schema (one row per cell x metric of a submission):
     submission, algo, policy_sha256, train_steps, seed, task, bars, perturbation, level, metric,
     mean, ci_low, ci_high, episodes, suite, suite_version, tbench_version, date,
-    cpu, isa, os, python, packages
-The last five are the provenance of the results file (which machine and libraries made it: scores
-are bit-exact only on the same ones; "unknown" for results files made before provenance was
-recorded). Boards written before those columns existed are read as they are and gain the columns,
-empty for their old rows, at the next submit.
+    cpu, isa, os, python, packages, policy_runtime
+The last six are the provenance of the results file: which machine and libraries made it (scores
+are bit-exact only on the same ones) and which runtime computed the policy's actions
+(``torchscript``, ``onnxruntime`` or ``native``: the same policy's scores agree statistically
+across runtimes, not bit for bit); "unknown" for results files made before either was recorded.
+Boards written before those columns existed are read as they are and gain the columns, empty for
+their old rows, at the next submit.
 
 A submission is validated against the current suite before anything is written: the results file
 must parse, name this suite at this version, hold every cell with the suite's episode count and
@@ -67,8 +69,11 @@ COLUMNS = (
     "os",
     "python",
     "packages",
+    "policy_runtime",
 )
-PROVENANCE_COLUMNS = COLUMNS[-5:]
+PROVENANCE_COLUMNS = COLUMNS[-6:]
+# the columns of boards written before the provenance columns, and before the runtime's
+EARLIER_COLUMNS = (COLUMNS[: -len(PROVENANCE_COLUMNS)], COLUMNS[:-1])
 OPTIONAL_COLUMNS = ("train_steps", "seed", "level", *PROVENANCE_COLUMNS)  # may be empty; every other one may not
 # The per-cell score of a composed trajectory (higher is better after the sign); a task's own score
 # is its registry tag ``score`` (tensegrity_bench.envs.tasks.register_task), else its return.
@@ -265,6 +270,7 @@ def provenance_columns(results: Results) -> dict[str, str]:
         "os": str(made.get("os") or "unknown"),
         "python": str(made.get("python") or "unknown"),
         "packages": ";".join(f"{k}={v}" for k, v in sorted(packages.items()) if v) or "unknown",
+        "policy_runtime": str(made.get("policy_runtime") or "unknown"),
     }
 
 
@@ -283,7 +289,7 @@ def read_board(path: Path) -> list[dict[str, str]]:
             f"{path} is corrupt ({str(err).strip().splitlines()[-1].split('error: ')[-1]})"
         ) from None
     columns = tuple(frame.columns)
-    if columns not in (COLUMNS, COLUMNS[: -len(PROVENANCE_COLUMNS)]):  # the latter: a board from before provenance
+    if columns != COLUMNS and columns not in EARLIER_COLUMNS:
         raise LeaderboardError(f"{path} does not have the leaderboard columns; fix or move it before submitting")
     required = [c for c in frame.columns if c not in OPTIONAL_COLUMNS]
     empty = (frame[required] == "").any(axis=1)  # a line cut short, or a hand edit that blanked a field

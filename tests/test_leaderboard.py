@@ -103,7 +103,7 @@ def test_duplicates_and_invalid_results_leave_the_board_unchanged(tmp_path: Path
     ("corrupt", "why"),
     [
         (lambda text: text + "broken,row\n", "is corrupt (policy_sha256 is empty)"),  # a row cut short
-        (lambda text: text + text.splitlines()[1] + ",extra\n", "is corrupt (Expected 23 fields in line"),
+        (lambda text: text + text.splitlines()[1] + ",extra\n", "is corrupt (Expected 24 fields in line"),
         (lambda text: text.replace(text.splitlines()[1].split(",")[10], "high", 1), "line 2 is corrupt (mean/ci"),
         (lambda text: text.replace(text.splitlines()[1].split(",")[10], "nan", 1), "line 2 is corrupt (mean/ci"),
         (lambda text: text.replace("\r\none,", "\r\n,", 1), "line 2 is corrupt (submission is empty)"),
@@ -205,6 +205,29 @@ def test_rows_carry_the_results_provenance_and_old_boards_still_read(tmp_path: P
     assert submit([str(res), "--name", "with-id", "--root", str(root)], monkeypatch, capsys)[0] == 0
     cpus = {r["cpu"] for r in read_board(path) if r["submission"] == "with-id"}
     assert cpus == {"Some CPU (AuthenticAMD family 23 model 49 stepping 0)"}
+    runtimes = {r["submission"]: r["policy_runtime"] for r in read_board(path)}
+    assert runtimes["old-0"] == "" and runtimes["with-id"] == "unknown"  # made before the runtime was recorded
+    res = write(
+        tmp_path, "n.json", {**fake_results("nominal", "n01"), "provenance": made | {"policy_runtime": "native"}}
+    )
+    assert submit([str(res), "--name", "native", "--root", str(root)], monkeypatch, capsys)[0] == 0
+    assert {r["policy_runtime"] for r in read_board(path) if r["submission"] == "native"} == {"native"}
+
+
+def test_a_board_from_before_the_runtime_column_reads_and_gains_it(tmp_path: Path, monkeypatch, capsys) -> None:
+    root = tmp_path / "boards"
+    root.mkdir()
+    earlier = COLUMNS[:-1]  # a board written between the provenance columns and the runtime's (2026-12-17 to -25)
+    row = dict.fromkeys(earlier, "x") | {"mean": "0.5", "ci_low": "0.4", "ci_high": "0.6", "algo": "old"}
+    row |= {"submission": "old-0", "policy_sha256": "o1", "seed": "0"}
+    path = board_path(root, "nominal")
+    path.write_text(",".join(earlier) + "\n" + ",".join(row[c] for c in earlier) + "\n")
+    assert read_board(path)[0]["cpu"] == "x" and read_board(path)[0]["policy_runtime"] == ""
+    made = {"machine": {"cpu": "Some CPU"}, "policy_runtime": "torchscript"}
+    res = write(tmp_path, "p.json", {**fake_results("nominal", "p01"), "provenance": made})
+    assert submit([str(res), "--name", "ts", "--root", str(root)], monkeypatch, capsys)[0] == 0
+    assert path.read_text().splitlines()[0] == ",".join(COLUMNS)
+    assert next(r["policy_runtime"] for r in read_board(path) if r["submission"] == "ts") == "torchscript"
 
 
 def test_forged_summaries_and_failed_episodes_and_repeated_seeds(tmp_path: Path, monkeypatch, capsys) -> None:
