@@ -203,8 +203,9 @@ class NativePolicy:
     @staticmethod
     def _graph_blocks(p: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         blocks: list[np.ndarray] = []
-        layers = len({k.split(".")[1] for k in p if k.startswith("layers.")})
-        for layer in range(layers):
+        from tensegrity_bench.baselines.networks import message_layers
+
+        for layer in range(message_layers(p)):
             key = f"layers.{layer}."
             w_1, w_2, w_u = p[key + "msg1.weight"], p[key + "msg2.weight"].astype(np.float64), p[key + "update.weight"]
             d = (w_1.shape[1] - 4) // 2  # [V_i, V_j, E_ij] -> 2 d_v + 4

@@ -109,11 +109,11 @@ def from_policy_file(policy: Any, out: str | os.PathLike[str]) -> Path:
 
 
 def _rebuilt_graph_module(policy: Any) -> torch.nn.Module:
-    from tensegrity_bench.baselines.networks import GraphActor
+    from tensegrity_bench.baselines.networks import GraphActor, message_layers
     from tensegrity_bench.baselines.sac import ExportedGraphPolicy
 
     state = policy.module.state_dict()
-    layers = len({k.split(".")[1] for k in state if k.startswith("layers.")})
+    layers = message_layers(state)
     if not policy.meta.algo.startswith("g-sac") or not layers or "head1.weight" not in state:
         raise OnnxPolicyError(
             f"{policy.path.name} is a graph policy but not a G-SAC file: export it from its PyTorch module with "

@@ -21,6 +21,7 @@ A test checks the two agree to 1e-5.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterable
 
 import torch
 from torch import nn
@@ -134,6 +135,11 @@ class GraphPlan(nn.Module):
         }
         for name, value in buffers.items():
             self.register_buffer(name, value, persistent=False)
+
+
+def message_layers(names: Iterable[str]) -> int:
+    """How many message-passing layers the parameter ``names`` of a GraphActor (or its policy module) hold."""
+    return len({name.split(".")[1] for name in names if name.startswith("layers.")})
 
 
 class GraphActor(nn.Module):
