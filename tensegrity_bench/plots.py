@@ -57,10 +57,12 @@ def run_algo(config: dict[str, Any]) -> str:
     return f"g-sac-{config['layers']}" if config["algo"] == "g-sac" else str(config["algo"])
 
 
-def _run_kind(config: dict[str, Any]) -> tuple[int, str, int, bool]:
-    """What makes runs of one algo and task comparable: task version, task keywords, budget, compiled update."""
+def _run_kind(config: dict[str, Any]) -> tuple[int, str, int, bool, str]:
+    """What makes runs of one algo and task comparable: task version, task keywords, budget, compiled
+    update, the products' library (``--matmul``; config.json files before it lack it: blas)."""
     kwargs = json.dumps(config.get("task_kwargs") or {}, sort_keys=True)
-    return int(config.get("version", 0)), kwargs, int(config["steps"]), bool(config.get("compile", False))
+    compiled = bool(config.get("compile", False))
+    return int(config.get("version", 0)), kwargs, int(config["steps"]), compiled, str(config.get("matmul", "blas"))
 
 
 def line_looks(lines: Sequence[tuple[str, str, str]]) -> dict[tuple[str, str], dict[str, str]]:
@@ -127,9 +129,9 @@ def learning_curves(runs: Sequence[Path], out: Path, smooth: int = SMOOTH) -> Pa
             raise ValueError(f"{run} has no finished episode yet")
         algo = label = run_algo(config)
         if len(kinds[(config["task"], algo)]) > 1:  # say what tells this line from the algo's others
-            version, kwargs, budget, compiled = _run_kind(config)
+            version, kwargs, budget, compiled, products = _run_kind(config)
             label += f" v{version} {budget // 1000}k" + "".join(f" {k}={v}" for k, v in json.loads(kwargs).items())
-            label += " compiled" * compiled
+            label += " compiled" * compiled + f" {products}" * (products != "blas")
         earlier = seeds.setdefault((config["task"], label), {}).setdefault(int(config["seed"]), run)
         if earlier != run:
             raise ValueError(f"{earlier} and {run} are both seed {config['seed']} of {label} on {config['task']}")

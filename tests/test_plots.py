@@ -88,6 +88,8 @@ def test_every_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -
     assert run_cli(["plot", "curves", str(run), str(twin), "--out", str(tmp_path / "c3.png")], monkeypatch) == 0
     (twin / "config.json").write_text(json.dumps({**config, "compile": True}))  # the same seed, the compiled update
     assert run_cli(["plot", "curves", str(run), str(twin), "--out", str(tmp_path / "c4.png")], monkeypatch) == 0
+    (twin / "config.json").write_text(json.dumps({**config, "matmul": "onednn"}))  # the same seed, other products
+    assert run_cli(["plot", "curves", str(run), str(twin), "--out", str(tmp_path / "c5.png")], monkeypatch) == 0
     empty = tmp_path / "empty"  # a run killed before its first episode ended
     shutil.copytree(run, empty)
     header = (empty / "curve.csv").read_text().splitlines()[0]

@@ -95,8 +95,9 @@ def bench(
 ) -> None:
     """Training steps/s of G-SAC-2 (fast vs naive actor) and M-SAC vs SB3 SAC, side by side in this run.
 
-    Also one G-SAC-2 update against its matmul floor (the update's own matrix products replayed
-    alone at their shapes, on torch's BLAS and on numpy's), the policy file's single-observation
+    With them M-SAC with --compile and G-SAC-2 with --matmul onednn, where they run. Also one G-SAC-2
+    update against its matmul floor (the update's own matrix products replayed alone at their
+    shapes, on torch's BLAS, on numpy's and on oneDNN where it runs), the policy file's single-observation
     inference p50 against its own products alone, both on the CPU, and the G-SAC-2 and M-SAC updates
     against their autograd reference (the same bits).
     """
