@@ -258,6 +258,22 @@ def test_the_compiled_msac_update_passes_its_learning_check(
     assert all(json.loads(Path(run, "config.json").read_text())["compile"] for run in runs)
 
 
+def test_the_onednn_products_pass_their_learning_check(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The committed check of `tbench train --matmul onednn` (README, issue 21): three runs against G-SAC-2's seeds."""
+    checks = ROOT / "baselines" / "v1" / "checks"
+    runs = [str(checks / f"g-sac-2-onednn-tracking-3bar-s{s}-100k") for s in range(3)]
+    monkeypatch.setattr(sys, "argv", ["learning_check.py", *runs, "--results", str(ROOT / "results" / "checks")])
+    with pytest.raises(SystemExit) as exit_:
+        _v1_script("learning_check").main()
+    out = capsys.readouterr().out
+    assert exit_.value.code == 0, out
+    assert "against G-SAC-2 seeds 0, 1, 2, 3, 4" in out and out.count(": passes") == 3
+    assert "nominal approach: candidates 0.369 / 0.419 / 0.386 (mean 0.391)" in out  # as the README states
+    assert all(json.loads(Path(run, "config.json").read_text())["matmul"] == "onednn" for run in runs)
+
+
 def test_the_learning_check_leaves_out_a_score_it_lacks_and_names_bad_runs(tmp_path: Path) -> None:
     check = _v1_script("learning_check")
     runs = ROOT / "baselines" / "v1" / "runs"
