@@ -242,36 +242,33 @@ def test_the_learning_check_on_the_committed_runs(
     assert code == status
 
 
-def test_the_compiled_msac_update_passes_its_learning_check(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize(
+    ("name", "reference", "approach", "option"),
+    [  # the committed checks of `tbench train --compile` and `--matmul onednn` (README, issue 21), as the README states
+        ("m-sac-compile", "M-SAC", "0.334 / 0.375 / 0.333 (mean 0.347)", ("compile", True)),
+        ("g-sac-2-onednn", "G-SAC-2", "0.369 / 0.419 / 0.386 (mean 0.391)", ("matmul", "onednn")),
+    ],
+)
+def test_the_committed_numerics_changes_pass_their_learning_checks(
+    name: str,
+    reference: str,
+    approach: str,
+    option: tuple[str, object],
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
-    """The committed check of `tbench train --compile` (README, issue 21): its three runs against M-SAC's grid seeds."""
+    """Each change's three 100k-step runs against its algo's grid seeds 0-4: every score passes."""
     checks = ROOT / "baselines" / "v1" / "checks"
-    runs = [str(checks / f"m-sac-compile-tracking-3bar-s{s}-100k") for s in range(3)]
+    runs = [str(checks / f"{name}-tracking-3bar-s{s}-100k") for s in range(3)]
     monkeypatch.setattr(sys, "argv", ["learning_check.py", *runs, "--results", str(ROOT / "results" / "checks")])
     with pytest.raises(SystemExit) as exit_:
         _v1_script("learning_check").main()
     out = capsys.readouterr().out
     assert exit_.value.code == 0, out
-    assert "against M-SAC seeds 0, 1, 2, 3, 4" in out and out.count(": passes") == 3
-    assert "nominal approach: candidates 0.334 / 0.375 / 0.333 (mean 0.347)" in out  # as the README states
-    assert all(json.loads(Path(run, "config.json").read_text())["compile"] for run in runs)
-
-
-def test_the_onednn_products_pass_their_learning_check(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
-) -> None:
-    """The committed check of `tbench train --matmul onednn` (README, issue 21): three runs against G-SAC-2's seeds."""
-    checks = ROOT / "baselines" / "v1" / "checks"
-    runs = [str(checks / f"g-sac-2-onednn-tracking-3bar-s{s}-100k") for s in range(3)]
-    monkeypatch.setattr(sys, "argv", ["learning_check.py", *runs, "--results", str(ROOT / "results" / "checks")])
-    with pytest.raises(SystemExit) as exit_:
-        _v1_script("learning_check").main()
-    out = capsys.readouterr().out
-    assert exit_.value.code == 0, out
-    assert "against G-SAC-2 seeds 0, 1, 2, 3, 4" in out and out.count(": passes") == 3
-    assert "nominal approach: candidates 0.369 / 0.419 / 0.386 (mean 0.391)" in out  # as the README states
-    assert all(json.loads(Path(run, "config.json").read_text())["matmul"] == "onednn" for run in runs)
+    assert f"against {reference} seeds 0, 1, 2, 3, 4" in out and out.count(": passes") == 3
+    assert f"nominal approach: candidates {approach}" in out
+    key, value = option
+    assert all(json.loads(Path(run, "config.json").read_text())[key] == value for run in runs)
 
 
 def test_the_learning_check_leaves_out_a_score_it_lacks_and_names_bad_runs(tmp_path: Path) -> None:
