@@ -121,6 +121,12 @@ def test_matmul_is_the_run_s_own(monkeypatch, capsys, tmp_path: Path) -> None:
     err = capsys.readouterr().err
     assert "--matmul blas with --resume" in err and "keeps the products it started with (onednn" in err
     assert err.count("\n") == 1 and (run / "config.json").read_text() == config
+    monkeypatch.setattr(matmul, "_routed", lambda: False)  # carried to a CPU without AVX-512
+    assert run_cli(["train", "--resume", str(run), "--steps", "400"], monkeypatch) == 2
+    err = capsys.readouterr().err
+    assert f"--resume {run}: its --matmul onednn: torch sends fp32 products to oneDNN on AVX-512 CPUs only" in err
+    assert err.count("\n") == 1 and (run / "config.json").read_text() == config
+    monkeypatch.undo()
     assert run_cli(["train", "--resume", str(run), "--steps", "400"], monkeypatch) == 0
     assert json.loads((run / "config.json").read_text())["matmul"] == "onednn"
 

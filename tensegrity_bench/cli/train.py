@@ -145,11 +145,20 @@ def train(
         run = resume
         if compiled and not getattr(config, "compile", False):
             raise UserError(f"--compile with --resume {resume}: a run keeps the update it started with (config.json)")
-        if matmul is not None and matmul != getattr(config, "matmul", "blas"):
-            raise UserError(
-                f"--matmul {matmul} with --resume {resume}: a run keeps the products it started with"
-                f" ({getattr(config, 'matmul', 'blas')}, config.json)"
-            )
+        if isinstance(config, SACConfig):
+            from tensegrity_bench.baselines.matmul import check as check_matmul
+
+            if matmul is not None and matmul != config.matmul:
+                raise UserError(
+                    f"--matmul {matmul} with --resume {resume}: a run keeps the products it started with"
+                    f" ({config.matmul}, config.json)"
+                )
+            try:  # a run on oneDNN's products goes on only where they run
+                check_matmul(config.matmul, device or config.device)
+            except ValueError as err:
+                raise UserError(f"--resume {resume}: its --matmul {config.matmul}: {err}") from None
+        elif matmul is not None:
+            raise UserError(f"--matmul: SAC's products (g-sac, m-sac) only, got {config.algo}")
         if config.task not in TASKS:
             raise UserError(
                 f"--resume {resume}: its task {config.task!r} is not registered (a plugin's task needs the plugin:"
