@@ -1,14 +1,14 @@
 """Which library runs the SAC update's fp32 matrix products on the CPU: torch's BLAS or oneDNN.
 
-torch's CPU wheel runs fp32 products on its BLAS (MKL). On AMD CPUs MKL takes a slower code path
-than the one the ISA allows; oneDNN, also in the wheel, picks its kernels by ISA (AVX-512 brgemm on
-an AVX-512 EPYC). With ``"onednn"`` torch routes the products there: torch's
-``torch.backends.mkldnn.matmul.fp32_precision = "bf16"``, which lets oneDNN round operands to bf16
-where it has such kernels (AMX) and, on CPUs without them, runs its fp32 kernels (fp32 operands,
-fp32 accumulation). :func:`check` refuses the CPUs where torch does not route there (no AVX-512) and
-those where oneDNN would round (a product's error measured against float64), so the products stay
-fp32: other kernels, so other last bits than the BLAS, the learning the same (a learning check:
-``baselines/v1/learning_check.py``).
+torch's CPU wheel runs fp32 products on its BLAS (MKL). On the AMD EPYC measured (Zen 5) MKL took a
+generic code path, slower than its ISA allows, where oneDNN, also in the wheel, picks its kernels by
+ISA (AVX-512 brgemm) and ran the G-SAC update's products 1.25-1.9x faster. With ``"onednn"`` torch
+routes the products there: torch's ``torch.backends.mkldnn.matmul.fp32_precision = "bf16"``, which
+lets oneDNN round operands to bf16 where it has such kernels (AMX) and, on CPUs without them, runs
+its fp32 kernels (fp32 operands, fp32 accumulation). :func:`check` refuses the CPUs where torch does
+not route there (no AVX-512) and those where oneDNN would round (a product's error measured against
+float64), so the products stay fp32: other kernels, so other last bits than the BLAS, the learning
+the same (a learning check: ``baselines/v1/learning_check.py``).
 """
 
 from __future__ import annotations

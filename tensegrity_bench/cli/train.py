@@ -85,8 +85,8 @@ def train(
     matmul: Annotated[
         str | None,
         typer.Option(
-            help="SAC on the CPU: its fp32 matrix products on blas (torch's BLAS, default) or onednn (faster on"
-            " AVX-512 AMD CPUs; other bits, see README); with --resume, the run's own.",
+            help="SAC on the CPU: its fp32 matrix products on blas (torch's BLAS, default) or onednn (AVX-512 CPUs;"
+            " faster for G-SAC on the EPYC measured, other bits, see README); with --resume, the run's own.",
         ),
     ] = None,
     checkpoint_minutes: Annotated[float, typer.Option(help="Minutes between checkpoints.")] = 5.0,
