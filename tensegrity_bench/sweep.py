@@ -10,12 +10,14 @@ A sweep file (TOML, see ``baselines/v0/sweep_reference.toml``)::
     seeds = [0, 1, 2]
     suites = ["nominal", "robustness"]   # run once per (algo, bars, seed) with its three task policies
     version = 1                          # task version trained on (0: the v0 tasks, with the -v0 suites)
+    matmul = "blas"                      # the SAC jobs' fp32 products: blas or onednn (tbench train --matmul)
     quick = false                        # evaluate with the suites' --quick versions
     runs = "runs"                        # run directories go here (relative to the sweep file's folder)
     results = "results"                  # results JSON go here
 
 Re-running a sweep skips finished trainings (``policy.pt`` exists) and evaluations (results file
-exists), resumes killed trainings from their checkpoint and starts the rest. Jobs run on a local
+exists), resumes killed trainings from their checkpoint (refused where the run's own products, in
+its ``config.json``, are not the file's) and starts the rest. Jobs run on a local
 process pool, or as Ray tasks (``backend="ray"``, a local instance or ``address``); trainings first,
 then the evaluations that need them.
 """
@@ -27,9 +29,12 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tensegrity_bench.evaluation.suites import PRIMITIVES
+
+if TYPE_CHECKING:
+    from tensegrity_bench.baselines.matmul import Matmul
 
 ALGOS = ("g-sac-1", "g-sac-2", "g-sac-3", "m-sac", "td3", "ppo")
 TASKS = PRIMITIVES
@@ -48,6 +53,7 @@ class TrainJob:
     steps: int
     run: Path
     version: int = 1  # task version trained on
+    matmul: Matmul = "blas"  # the SAC jobs' fp32 products (SACConfig.matmul); PPO and TD3 ignore it
 
     @property
     def name(self) -> str:
@@ -109,11 +115,19 @@ def load_sweep(path: Path) -> Sweep:
     for suite in suites:  # no suite of another task version: its cells would not fit the policies
         if not {c.version for c in SUITES[suite]().cells} <= {version, None}:
             raise SweepError(f"sweep.suites has {suite!r}, a suite of other task versions than sweep.version {version}")
+    products: Matmul = "blas"
+    if table.get("matmul", "blas") != "blas":
+        from tensegrity_bench.baselines.matmul import check
+
+        try:
+            products = check(str(table["matmul"]), "cpu")
+        except ValueError as err:
+            raise SweepError(f"sweep.matmul: {err}") from None
     base = path.parent
     runs, results = base / table.get("runs", "runs"), base / table.get("results", "results")
     quick = bool(table.get("quick", False))
     train = tuple(
-        TrainJob(a, t, b, s, steps, runs / f"{a}-{t}-{b}bar-s{s}", version)
+        TrainJob(a, t, b, s, steps, runs / f"{a}-{t}-{b}bar-s{s}", version, products)
         for a in algos
         for t in tasks
         for b in bars
@@ -158,11 +172,15 @@ def run_train(job: TrainJob, threads: int = 2) -> str:
         "threads": threads,
     }
     if job.algo.startswith("g-sac"):
-        config: Any = SACConfig(algo="g-sac", layers=int(job.algo[-1]), **common)
+        config: Any = SACConfig(algo="g-sac", layers=int(job.algo[-1]), matmul=job.matmul, **common)
     elif job.algo == "m-sac":
-        config = SACConfig(algo="m-sac", **common)
+        config = SACConfig(algo="m-sac", matmul=job.matmul, **common)
     else:
         config = SB3Config(algo=job.algo, **common)
+    if resume and isinstance(config, SACConfig):
+        own = rundir.read_config(job.run).get("matmul", "blas")  # a run keeps the products it started with
+        if own != config.matmul:
+            raise SweepError(f"{job.run} trained on matmul {own!r}, the sweep file says {config.matmul!r}")
     if not resume:
         if (job.run / "config.json").exists():  # started but killed before its first checkpoint
             import shutil

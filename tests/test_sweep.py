@@ -67,6 +67,7 @@ def test_ray_backend_runs_a_tiny_sweep(tmp_path: Path, monkeypatch, capsys) -> N
         ("steps = 300", "steps = 0", "sweep.steps must be"),
         ('suites = ["nominal"]', 'suites = ["hard"]', "sweep.suites has 'hard'"),
         ('tasks = ["tracking", "turn-ccw", "turn-cw"]', 'tasks = ["tracking"]', "suite 'nominal' needs"),
+        ("quick = true", 'quick = true\nmatmul = "mkl"', "sweep.matmul: expected one of blas, onednn, got 'mkl'"),
     ],
 )
 def test_bad_sweep_files(tmp_path: Path, old: str, new: str, needle: str, monkeypatch, capsys) -> None:
@@ -95,3 +96,30 @@ def test_a_sweep_refuses_suites_of_another_task_version(tmp_path: Path) -> None:
         load_sweep(path)
     path.write_text(f'[sweep]\n{grid}version = 0\nsuites = ["nominal-v0"]\n')
     assert load_sweep(path).train[0].version == 0
+
+
+def test_a_sweep_trains_its_sac_jobs_on_its_products_and_keeps_a_run_s_own(tmp_path: Path, monkeypatch) -> None:
+    """sweep.matmul reaches each SAC job's config.json; a killed run resumes only on the products it started with."""
+    from tensegrity_bench.baselines import matmul
+    from tensegrity_bench.sweep import run_train
+
+    file = tmp_path / "tiny.toml"
+    file.write_text(TINY.replace('suites = ["nominal"]', "suites = []") + 'matmul = "onednn"\n')
+    with monkeypatch.context() as patch:  # a CPU where oneDNN does not run them: refused at load
+        patch.setattr(matmul, "_routed", lambda: False)
+        with pytest.raises(SweepError, match=r"^sweep\.matmul: torch sends fp32 products to oneDNN on AVX-512"):
+            load_sweep(file)
+    try:
+        matmul.check("onednn", "cpu")
+    except ValueError as err:
+        pytest.skip(f"oneDNN's fp32 products do not run here: {err}")
+    job = load_sweep(file).train[0]
+    assert job.matmul == "onednn" and run_train(job, threads=1).startswith("trained")
+    assert json.loads((job.run / "config.json").read_text())["matmul"] == "onednn"
+    (job.run / "policy.pt").unlink()  # as if killed after its last checkpoint
+    other = file.with_name("blas.toml")  # the same grid and runs folder, on the BLAS
+    other.write_text(file.read_text().replace('matmul = "onednn"', 'matmul = "blas"'))
+    blas = load_sweep(other).train[0]
+    with pytest.raises(SweepError, match="trained on matmul 'onednn', the sweep file says 'blas'"):
+        run_train(blas, threads=1)
+    assert run_train(job, threads=1).startswith("resumed")
