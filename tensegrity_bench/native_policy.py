@@ -202,9 +202,9 @@ class NativePolicy:
 
     @staticmethod
     def _graph_blocks(p: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        blocks: list[np.ndarray] = []
         from tensegrity_bench.baselines.networks import message_layers
 
+        blocks: list[np.ndarray] = []
         for layer in range(message_layers(p)):
             key = f"layers.{layer}."
             w_1, w_2, w_u = p[key + "msg1.weight"], p[key + "msg2.weight"].astype(np.float64), p[key + "update.weight"]

@@ -76,7 +76,6 @@ class _SACLoop:
         self.env = gym.make(ENV_ID, bars=3)
         config = SACConfig(algo=algo, device=device, compile=compile, matmul=products)
         self.agent = SACAgent(config, self.env, naive=naive)
-        self.products = products
         if algo == "g-sac":
             actor: Any = self.agent.actor
             actor.actor.fused &= fused
@@ -93,7 +92,7 @@ class _SACLoop:
         self.seconds += time.perf_counter() - start
 
     def _steps(self, n: int) -> None:
-        with matmul.products(self.products):  # as sac.train runs its loop
+        with matmul.products(self.agent.config.matmul):  # as sac.train runs its loop
             self._run_steps(n)
 
     def _run_steps(self, n: int) -> None:
@@ -231,8 +230,9 @@ def _random_transitions(env: gym.Env) -> ReplayBuffer:
     return buffer
 
 
-def _update_floor(steps: int, threads: int) -> dict[str, Any]:
-    """One G-SAC-2 update's measured time against the time of its own matrix products alone."""
+def _update_floor(steps: int, threads: int, onednn: bool) -> dict[str, Any]:
+    """One G-SAC-2 update's measured time against the time of its own matrix products alone
+    (``onednn``: also replayed on oneDNN)."""
     env = gym.make(ENV_ID, bars=3)
     agent = SACAgent(SACConfig(algo="g-sac"), env)
     buffer = _random_transitions(env)
@@ -259,11 +259,11 @@ def _update_floor(steps: int, threads: int) -> dict[str, Any]:
     floor_bf16 = _replay(bf16, samples)
     with threadpool_limits(limits=threads, user_api="blas"):
         floor_numpy = _replay([(_numpy_product(func, args), (), {}) for func, args, _ in record.calls], samples)
-    onednn: dict[str, float | None] = dict.fromkeys(("gsac2_matmul_floor_onednn_ms", "gsac2_floor_blas_vs_onednn"))
-    if _onednn_here():
+    on_onednn: dict[str, float | None] = dict.fromkeys(("gsac2_matmul_floor_onednn_ms", "gsac2_floor_blas_vs_onednn"))
+    if onednn:
         with matmul.products("onednn"):
             floor_onednn = _replay(record.calls, samples)
-        onednn = {
+        on_onednn = {
             "gsac2_matmul_floor_onednn_ms": 1e3 * floor_onednn,
             "gsac2_floor_blas_vs_onednn": floor / floor_onednn,
         }
@@ -280,7 +280,7 @@ def _update_floor(steps: int, threads: int) -> dict[str, Any]:
         "gsac2_floor_fp32_vs_bf16": floor / floor_bf16,
         "gsac2_matmul_floor_numpy_ms": 1e3 * floor_numpy,
         "gsac2_floor_torch_vs_numpy": floor / floor_numpy,
-        **onednn,
+        **on_onednn,
         **_blas_names(),
     }
 
@@ -425,12 +425,13 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
         sides["msac_compiled"] = _SACLoop("m-sac", steps, device=device, compile=True)
     except ValueError:
         pass
-    if device == "cpu" and _onednn_here():
+    onednn = _onednn_here()  # the floor's oneDNN replay is a CPU figure whatever the device
+    if device == "cpu" and onednn:
         sides["gsac2_onednn"] = _SACLoop("g-sac", steps, products="onednn")
     out: dict[str, Any] = {f"{name}_steps_per_s": rate for name, rate in _interleaved(sides, steps).items()}
     out["env_step_ms"] = 1e3 * sides["gsac2"].env_seconds / steps
     del sides
-    out.update(_update_floor(steps, threads))
+    out.update(_update_floor(steps, threads, onednn))
     out.update(_vs_autograd("g-sac", "gsac2", max(20, steps // 5), device))
     out.update(_vs_autograd("m-sac", "msac", steps, device))
     torch.set_num_threads(1)
@@ -443,9 +444,9 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
     compiled = out.setdefault("msac_compiled_steps_per_s", None)
     out["msac_compiled_vs_sb3_sac"] = None if compiled is None else compiled / out["sb3_sac_steps_per_s"]
     out["msac_compiled_vs_msac"] = None if compiled is None else compiled / out["msac_steps_per_s"]
-    onednn = out.setdefault("gsac2_onednn_steps_per_s", None)
-    out["gsac2_onednn_vs_sb3_sac"] = None if onednn is None else onednn / out["sb3_sac_steps_per_s"]
-    out["gsac2_onednn_vs_gsac2"] = None if onednn is None else onednn / out["gsac2_steps_per_s"]
+    on_dnn = out.setdefault("gsac2_onednn_steps_per_s", None)
+    out["gsac2_onednn_vs_sb3_sac"] = None if on_dnn is None else on_dnn / out["sb3_sac_steps_per_s"]
+    out["gsac2_onednn_vs_gsac2"] = None if on_dnn is None else on_dnn / out["gsac2_steps_per_s"]
     # the most gsac2_vs_sb3_sac can be here with the update's matmuls at their floor and all else free
     for key in ("", "_bf16", "_numpy", "_onednn"):
         floor = out[f"gsac2_matmul_floor{key}_ms"]
