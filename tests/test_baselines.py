@@ -18,7 +18,7 @@ from tensegrity_bench.baselines import edge_kernel, packed, rundir
 from tensegrity_bench.baselines.graph_batch import GraphFeaturizer
 from tensegrity_bench.baselines.networks import GraphActor, GraphPlan, TwinCritic
 from tensegrity_bench.baselines.replay import ReplayBuffer
-from tensegrity_bench.baselines.sac import SACAgent, SACConfig, export, train
+from tensegrity_bench.baselines.sac import GraphPolicyNet, SACAgent, SACConfig, export, train
 from tensegrity_bench.policy import Policy
 
 from .test_cli import run_cli
@@ -158,6 +158,41 @@ def test_hand_written_gradients_give_the_bits_of_autograd(algo: str, layers: int
     assert all(torch.equal(a, b) for a, b in zip(state, state_ref, strict=True))
     assert all(torch.equal(a, b) for a, b in zip(losses, losses_ref, strict=True))
     assert not any(torch.equal(a, b) for a, b in zip(initial, state, strict=False))  # every parameter has moved
+
+
+@pytest.mark.parametrize(("bars", "layers"), [(3, 1), (3, 2), (5, 3)])
+def test_hand_written_graph_actor_backward_gives_the_bits_of_autograd(bars: int, layers: int) -> None:
+    """mu, log sigma and every parameter's gradient of the fast fused graph actor: the hand-written
+    backward against autograd, bit for bit, with log sigma clamped for part of the batch."""
+    env = gym.make("tbench/Tracking-v1", bars=bars)
+    torch.manual_seed(bars + layers)
+    net = GraphPolicyNet(GraphActor(layers), env)
+    obs = torch.randn(64, env.observation_space.shape[0])
+    with torch.no_grad():  # about half the log sigmas above LOG_STD_MAX = 2: the clamp's gradient
+        net.actor.head2.bias[1] += 2.0 - net(obs)[1].median()
+    grad_mu, grad_log_std = torch.randn(2, 64, env.action_space.shape[0])
+    mu, log_std = net(obs)
+    torch.autograd.backward((mu, log_std), (grad_mu, grad_log_std))
+    with torch.no_grad():
+        saving = net.forward_saving(obs)
+        assert saving is not None
+        mu_hand, log_std_hand, saved = saving
+        hand = net.backward(grad_mu, grad_log_std, saved)
+    assert 0.2 < float((log_std == 2.0).float().mean()) < 0.8
+    assert torch.equal(mu, mu_hand) and torch.equal(log_std, log_std_hand)
+    assert all(torch.equal(p.grad, g) for p, g in zip(net.parameters(), hand, strict=True))
+
+
+def test_hand_written_graph_backward_leaves_what_it_does_not_cover_to_autograd() -> None:
+    """A batch below the fold size, the torch-only edge block and the naive actor: no saved pass."""
+    env = gym.make("tbench/Tracking-v1", bars=3)
+    net = GraphPolicyNet(GraphActor(2), env)
+    obs = torch.randn(128, env.observation_space.shape[0])
+    assert net.forward_saving(obs) is not None and net.forward_saving(obs[:8]) is None
+    net.actor.fused = False
+    assert net.forward_saving(obs) is None
+    net.actor.fused, net.actor.fast = True, False
+    assert net.forward_saving(obs) is None
 
 
 def test_a_compiled_msac_update_stays_close_to_the_eager_one() -> None:

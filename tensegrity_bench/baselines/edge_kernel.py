@@ -167,10 +167,10 @@ def edge_sum(
     wanted = (t for t in (recv, send, bias, w_e) if t is not None)
     if torch.is_grad_enabled() and any(t.requires_grad for t in wanted):
         return FusedEdgeSum.apply(recv, send, bias, edges, w_e, sender, k)
-    return _run_forward(recv, send, bias, edges, w_e, sender, k, keep_mask=False)[0]
+    return run_forward(recv, send, bias, edges, w_e, sender, k, keep_mask=False)[0]
 
 
-def _run_forward(
+def run_forward(
     recv: torch.Tensor,
     send: torch.Tensor | None,
     bias: torch.Tensor | None,
@@ -212,7 +212,7 @@ class FusedEdgeSum(torch.autograd.Function):
         sender: torch.Tensor,
         k: int,
     ) -> torch.Tensor:
-        out, mask, edges = _run_forward(recv, send, bias, edges, w_e, sender, k, keep_mask=True)
+        out, mask, edges = run_forward(recv, send, bias, edges, w_e, sender, k, keep_mask=True)
         ctx.save_for_backward(mask, edges)
         ctx.sender, ctx.k = sender.numpy(), k
         ctx.shapes = recv.shape, None if send is None else send.shape
@@ -221,21 +221,41 @@ class FusedEdgeSum(torch.autograd.Function):
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
         mask, edges = ctx.saved_tensors
-        grad = grad.contiguous()
-        hidden = grad.shape[2]
         recv_shape, send_shape = ctx.shapes
-        g_recv = torch.empty(recv_shape, dtype=grad.dtype)  # every element written by the kernel
-        g_send = None if send_shape is None else torch.empty(send_shape, dtype=grad.dtype)
-        gr = _parts(g_recv, hidden)
-        gs, s0 = (gr, 1) if g_send is None else (_parts(g_send, hidden), 0)
-        g_et = torch.empty(mask.shape, dtype=grad.dtype)
-        _backward(grad.numpy(), mask.numpy(), ctx.sender, ctx.k, gr, gs, s0, g_et.numpy())
-        # the sum autograd forms for the broadcast R + bias (sum_to: over the leading dims, kept, then viewed)
-        wants_bias = ctx.needs_input_grad[2]  # False where bias is None
-        g_bias = g_recv[..., :hidden].sum((0, 1), keepdim=True).view(hidden) if wants_bias else None
-        # the product autograd forms for F.linear(edges, w_e): (edges^T g) transposed, the same kernel and layouts
-        g_w = edges.reshape(-1, edges.shape[2]).t().mm(g_et.view(-1, g_et.shape[2])).t()
+        g_recv, g_send, g_bias, g_w = run_backward(
+            grad, mask, edges, ctx.sender, ctx.k, recv_shape, send_shape, ctx.needs_input_grad[2]
+        )
         return g_recv, g_send, g_bias, None, g_w, None, None
+
+
+def run_backward(
+    grad: torch.Tensor,
+    mask: torch.Tensor,
+    edges: torch.Tensor,
+    sender: np.ndarray,
+    k: int,
+    recv_shape: tuple[int, ...],
+    send_shape: tuple[int, ...] | None,
+    wants_bias: bool,
+) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None, torch.Tensor]:
+    """The compiled backward from dS and :func:`run_forward`'s mask and edges: (dR, dP or None, d bias or None, dW_e).
+
+    dR (and dP) in the layout R (and P) came in; the bias's and W_e's gradients are the sum and the
+    product autograd forms for the torch expression.
+    """
+    grad = grad.contiguous()
+    hidden = grad.shape[2]
+    g_recv = torch.empty(recv_shape, dtype=grad.dtype)  # every element written by the kernel
+    g_send = None if send_shape is None else torch.empty(send_shape, dtype=grad.dtype)
+    gr = _parts(g_recv, hidden)
+    gs, s0 = (gr, 1) if g_send is None else (_parts(g_send, hidden), 0)
+    g_et = torch.empty(mask.shape, dtype=grad.dtype)
+    _backward(grad.numpy(), mask.numpy(), sender, k, gr, gs, s0, g_et.numpy())
+    # the sum autograd forms for the broadcast R + bias (sum_to: over the leading dims, kept, then viewed)
+    g_bias = g_recv[..., :hidden].sum((0, 1), keepdim=True).view(hidden) if wants_bias else None
+    # the product autograd forms for F.linear(edges, w_e): (edges^T g) transposed, the same kernel and layouts
+    g_w = edges.reshape(-1, edges.shape[2]).t().mm(g_et.view(-1, g_et.shape[2])).t()
+    return g_recv, g_send, g_bias, g_w
 
 
 def applies(edges: torch.Tensor, *tensors: torch.Tensor) -> bool:

@@ -7,8 +7,8 @@ functions run the kernels autograd's derivative formulas run, with the same oper
 (``addmm``/``bmm`` on the same transposed views, ``threshold_backward``, ``softplus_backward``,
 ``tanh_backward``), and add each gradient's contributions in the order autograd's engine adds them,
 so :meth:`SACAgent.update` gives the same bits as the autograd :meth:`SACAgent.update_reference`
-(tests compare parameters and optimizer states after many updates). Only the G-SAC actor's own
-backward (the graph network, with its compiled edge block) stays on autograd.
+(tests compare parameters and optimizer states after many updates). The G-SAC actor's backward
+(the graph network with its compiled edge block) is written the same way in ``graph_grads``.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ from torch.nn import functional as F
 
 from tensegrity_bench import __version__
 from tensegrity_bench.baselines import device as devices
-from tensegrity_bench.baselines import grads, matmul, rundir
+from tensegrity_bench.baselines import grads, graph_grads, matmul, rundir
 from tensegrity_bench.baselines.graph_batch import GraphFeaturizer
 from tensegrity_bench.baselines.matmul import Matmul
 from tensegrity_bench.baselines.networks import GraphActor, GraphPlan, MLPActor, TwinCritic
@@ -115,6 +115,19 @@ class GraphPolicyNet(nn.Module):
             return self.actor(nodes, edges, self.edge_index, self.active_edges)
         return self.actor.planned(nodes, edges, self.plan)
 
+    def forward_saving(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, graph_grads.GraphPass] | None:
+        """:meth:`forward`'s (mu, log sigma) and the pass :meth:`backward` needs; None where it does not apply."""
+        nodes, edges = self.featurize(obs)
+        if not graph_grads.applies(self.actor, nodes, edges):
+            return None
+        return graph_grads.graph_actor_forward(self.actor, nodes, edges, self.plan)
+
+    def backward(
+        self, grad_mu: torch.Tensor, grad_log_std: torch.Tensor, saved: graph_grads.GraphPass
+    ) -> list[torch.Tensor]:
+        """Parameter gradients (``parameters()`` order) from those of :meth:`forward_saving`'s outputs."""
+        return graph_grads.graph_actor_backward(self.actor, self.plan, grad_mu, grad_log_std, saved)
+
 
 class SACAgent:
     """Actor, twin critic and target, temperature, optimizers; ``update`` is one SAC gradient step."""
@@ -191,8 +204,8 @@ class SACAgent:
     def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
         """One gradient step of critic, actor and temperature, then the Polyak update (no .item()).
 
-        Gradients are written by hand (``grads``), except the G-SAC actor's own backward: the same
-        kernels and the same bits as :meth:`update_reference`, at a fraction of autograd's overhead.
+        Gradients are written by hand (``grads``, ``graph_grads``): the same kernels and the same bits
+        as :meth:`update_reference`, at a fraction of autograd's overhead.
         With ``config.compile`` the same code runs through :func:`compiled`: other bits.
         """
         return self._update(batch)
@@ -211,11 +224,7 @@ class SACAgent:
                 p.grad = g
             grads.adam_step((self.opt_q,))
 
-            if isinstance(self.actor, MLPActor):
-                mu, log_std, actor_pass = grads.mlp_actor_forward(self.actor, obs)
-            else:  # the graph actor's backward stays on autograd
-                with torch.enable_grad():
-                    mu, log_std = self.actor(obs)
+            mu, log_std, actor_backward = self._actor_pass(obs)
             s = grads.squashed_gaussian(mu.detach(), log_std.detach())
             q_pi, critic_pass = grads.critic_forward(self.critic, obs, s.action)
             min_q, head = q_pi.min(dim=0)
@@ -224,9 +233,8 @@ class SACAgent:
             grad_q_pi = torch.zeros_like(q_pi).scatter_(0, head.unsqueeze(0), -grad_mean.unsqueeze(0))
             grad_x = grads.critic_input_grad(self.critic, grad_q_pi, critic_pass)
             grad_mu, grad_log_std = grads.squashed_gaussian_backward(s, grad_x[:, obs.shape[1] :], grad_mean * alpha)
-            if isinstance(self.actor, MLPActor):
-                grad_pi = grads.mlp_actor_backward(self.actor, grad_mu, grad_log_std, actor_pass)
-                for p, g in zip(self.actor.parameters(), grad_pi, strict=True):
+            if actor_backward is not None:
+                for p, g in zip(self.actor.parameters(), actor_backward(grad_mu, grad_log_std), strict=True):
                     p.grad = g
             else:
                 self.opt_pi.zero_grad(set_to_none=True)
@@ -237,6 +245,26 @@ class SACAgent:
             grads.adam_step((self.opt_pi, self.opt_alpha))
             torch._foreach_lerp_(self._target_params, self._critic_params, self.config.tau)  # type: ignore[arg-type]
         return {"loss_q": loss_q, "loss_pi": loss_pi, "alpha": alpha}
+
+    def _actor_pass(
+        self, obs: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, Callable[[torch.Tensor, torch.Tensor], list[torch.Tensor]] | None]:
+        """The actor's (mu, log sigma) for an update and their backward to its parameter gradients.
+
+        The backward is hand-written for the MLP actor and the fast fused graph actor; None where the
+        graph actor is not (naive, torch-only edge block, a batch below the fold size): the outputs
+        then carry autograd's graph.
+        """
+        actor = self.actor
+        if isinstance(actor, MLPActor):
+            mu, log_std, mlp_pass = grads.mlp_actor_forward(actor, obs)
+            return mu, log_std, lambda g_mu, g_ls: grads.mlp_actor_backward(actor, g_mu, g_ls, mlp_pass)
+        if isinstance(actor, GraphPolicyNet) and (saving := actor.forward_saving(obs)) is not None:
+            mu, log_std, graph_pass = saving
+            return mu, log_std, lambda g_mu, g_ls: actor.backward(g_mu, g_ls, graph_pass)
+        with torch.enable_grad():
+            mu, log_std = actor(obs)
+        return mu, log_std, None
 
     def update_reference(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
         """:meth:`update` through autograd and ``Adam.step``: the reference tests and benchmarks compare to."""
