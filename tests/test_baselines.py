@@ -195,15 +195,17 @@ def test_hand_written_graph_backward_leaves_what_it_does_not_cover_to_autograd()
     assert net.forward_saving(obs) is None
 
 
-def test_a_compiled_msac_update_stays_close_to_the_eager_one() -> None:
-    """The compiled M-SAC update (other kernels, the same noise) against the eager one, from the same state and
-    batches: after one update every parameter within float rounding's reach; after 20 still close, not equal."""
+@pytest.mark.parametrize("algo", ["m-sac", "g-sac"])
+def test_a_compiled_update_stays_close_to_the_eager_one(algo: str) -> None:
+    """The compiled SAC update (other kernels, the same noise; G-SAC's edge block as custom ops) against the
+    eager one, from the same state and batches: after one update every parameter within float rounding's
+    reach; after 20 still close, not equal."""
     env = gym.make("tbench/Tracking-v1", bars=3)
     buffer = _random_buffer(terminal_share=0.1)
     agents = []
     for compile_ in (False, True):
         torch.manual_seed(0)
-        agents.append(SACAgent(SACConfig(algo="m-sac", compile=compile_, threads=1), env))
+        agents.append(SACAgent(SACConfig(algo=algo, compile=compile_, threads=1), env))
     rng = np.random.default_rng(1)
     batches = [buffer.sample(128, rng) for _ in range(20)]
     for k, batch in enumerate(batches):
@@ -211,8 +213,8 @@ def test_a_compiled_msac_update_stays_close_to_the_eager_one() -> None:
             torch.manual_seed(k)
             agent.update(batch)
         eager, fast = (_agent_state(a) for a in agents)
-        if k == 0:
-            assert all(torch.allclose(a, b, rtol=1e-5, atol=1e-6) for a, b in zip(eager, fast, strict=True))
+        if k == 0:  # Adam's first step divides by |g|, so a near-zero gradient's last bits move a parameter by ~1e-6
+            assert all(torch.allclose(a, b, rtol=1e-4, atol=1e-5) for a, b in zip(eager, fast, strict=True))
     # Adam moves a parameter by about lr (3e-4) an update whatever its gradient, so 20 updates part the two by
     # at most ~2 x 20 x lr; the moments scale with the gradients and are compared after the first update only
     params = [[p.detach() for p in (*a.actor.parameters(), *a.critic.parameters())] for a in agents]
@@ -244,8 +246,9 @@ def test_compile_is_refused_where_it_cannot_run(monkeypatch) -> None:
     from tensegrity_bench.baselines import sac
 
     env = gym.make("tbench/Tracking-v1", bars=3)
-    with pytest.raises(ValueError, match="compile: M-SAC's update on the CPU only, got g-sac on cpu"):
-        SACAgent(SACConfig(algo="g-sac", compile=True), env)
+    for algo, device in (("td3", "cpu"), ("g-sac", "cuda")):
+        with pytest.raises(ValueError, match=rf"SAC's update \(g-sac, m-sac\) on the CPU only, got {algo} on {device}"):
+            sac.check_compile(algo, device)
     monkeypatch.setattr(sac.shutil, "which", lambda name: None)
     with pytest.raises(ValueError, match=r"compile: torch.compile's CPU kernels need a C\+\+ compiler"):
         SACAgent(SACConfig(algo="m-sac", compile=True), env)
@@ -774,8 +777,7 @@ def test_export_helpers_for_sb3_and_plain_modules(tmp_path: Path) -> None:
         (["--device", "tpu"], "--device must be cpu, cuda or cuda:N, got 'tpu'"),
         (["--device", "cuda:x"], "--device must be cpu, cuda or cuda:N, got 'cuda:x'"),
         (["--resume", "/nonexistent/run"], "no such directory"),
-        (["--compile"], "--compile: M-SAC's update on the CPU only, got g-sac on cpu"),
-        (["--compile", "--algo", "td3"], "--compile: M-SAC's update on the CPU only, got td3 on cpu"),
+        (["--compile", "--algo", "td3"], "--compile: SAC's update (g-sac, m-sac) on the CPU only, got td3 on cpu"),
     ],
 )
 def test_train_bad_input(args: list[str], needle: str, monkeypatch, capsys, tmp_path: Path) -> None:

@@ -180,7 +180,27 @@ def run_forward(
     k: int,
     keep_mask: bool,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """The compiled forward on detached inputs: (S, the ReLU mask or an empty one, the edges it read)."""
+    """The compiled forward on detached inputs: (S, the ReLU mask or an empty one, the edges it read).
+
+    Inside ``torch.compile`` (a compiled SAC update) it runs as the custom op ``tbench::edge_forward``,
+    which Inductor calls as it is; outside, directly.
+    """
+    edges = edges.detach().contiguous()
+    op = torch.ops.tbench.edge_forward if torch.compiler.is_compiling() else _forward_impl
+    out, mask = op(recv, send, bias, edges, w_e, sender, k, keep_mask)
+    return out, mask, edges
+
+
+def _forward_impl(
+    recv: torch.Tensor,
+    send: torch.Tensor | None,
+    bias: torch.Tensor | None,
+    edges: torch.Tensor,
+    w_e: torch.Tensor,
+    sender: torch.Tensor,
+    k: int,
+    keep_mask: bool,
+) -> tuple[torch.Tensor, torch.Tensor]:
     hidden = w_e.shape[0]
     recv, edges = recv.detach().contiguous(), edges.detach().contiguous()
     rp = _parts(recv, hidden)
@@ -190,7 +210,26 @@ def run_forward(
     mask = torch.empty((*edges.shape[:2], hidden) if keep_mask else (0, 0, 0), dtype=torch.bool)
     w_t = w_e.detach().t().contiguous()
     _forward(rp, sp, s0, bias_np, edges.numpy(), w_t.numpy(), sender.numpy(), k, out.numpy(), mask.numpy())
-    return out, mask, edges
+    return out, mask
+
+
+_forward_op = torch.library.custom_op("tbench::edge_forward", _forward_impl, mutates_args=())
+
+
+@_forward_op.register_fake
+def _(
+    recv: torch.Tensor,
+    send: torch.Tensor | None,
+    bias: torch.Tensor | None,
+    edges: torch.Tensor,
+    w_e: torch.Tensor,
+    sender: torch.Tensor,
+    k: int,
+    keep_mask: bool,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    hidden = w_e.shape[0]
+    mask = (*edges.shape[:2], hidden) if keep_mask else (0, 0, 0)
+    return recv.new_empty((*recv.shape[:2], hidden)), recv.new_empty(mask, dtype=torch.bool)
 
 
 def _parts(x: torch.Tensor, hidden: int) -> np.ndarray:
@@ -214,7 +253,7 @@ class FusedEdgeSum(torch.autograd.Function):
     ) -> torch.Tensor:
         out, mask, edges = run_forward(recv, send, bias, edges, w_e, sender, k, keep_mask=True)
         ctx.save_for_backward(mask, edges)
-        ctx.sender, ctx.k = sender.numpy(), k
+        ctx.sender, ctx.k = sender, k
         ctx.shapes = recv.shape, None if send is None else send.shape
         return out
 
@@ -232,7 +271,7 @@ def run_backward(
     grad: torch.Tensor,
     mask: torch.Tensor,
     edges: torch.Tensor,
-    sender: np.ndarray,
+    sender: torch.Tensor,
     k: int,
     recv_shape: tuple[int, ...],
     send_shape: tuple[int, ...] | None,
@@ -241,21 +280,42 @@ def run_backward(
     """The compiled backward from dS and :func:`run_forward`'s mask and edges: (dR, dP or None, d bias or None, dW_e).
 
     dR (and dP) in the layout R (and P) came in; the bias's and W_e's gradients are the sum and the
-    product autograd forms for the torch expression.
+    product autograd forms for the torch expression. Inside ``torch.compile`` the kernel runs as the
+    custom op ``tbench::edge_backward``.
     """
-    grad = grad.contiguous()
+    op = torch.ops.tbench.edge_backward if torch.compiler.is_compiling() else _backward_impl
+    g_recv, g_send, g_et = op(grad, mask, sender, k, list(recv_shape), list(send_shape or ()))
     hidden = grad.shape[2]
-    g_recv = torch.empty(recv_shape, dtype=grad.dtype)  # every element written by the kernel
-    g_send = None if send_shape is None else torch.empty(send_shape, dtype=grad.dtype)
-    gr = _parts(g_recv, hidden)
-    gs, s0 = (gr, 1) if g_send is None else (_parts(g_send, hidden), 0)
-    g_et = torch.empty(mask.shape, dtype=grad.dtype)
-    _backward(grad.numpy(), mask.numpy(), sender, k, gr, gs, s0, g_et.numpy())
     # the sum autograd forms for the broadcast R + bias (sum_to: over the leading dims, kept, then viewed)
     g_bias = g_recv[..., :hidden].sum((0, 1), keepdim=True).view(hidden) if wants_bias else None
     # the product autograd forms for F.linear(edges, w_e): (edges^T g) transposed, the same kernel and layouts
     g_w = edges.reshape(-1, edges.shape[2]).t().mm(g_et.view(-1, g_et.shape[2])).t()
-    return g_recv, g_send, g_bias, g_w
+    return g_recv, g_send if send_shape is not None else None, g_bias, g_w
+
+
+def _backward_impl(
+    grad: torch.Tensor, mask: torch.Tensor, sender: torch.Tensor, k: int, recv_shape: list[int], send_shape: list[int]
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(dR, dP, the per-edge gradient); dP empty where ``send_shape`` is (R and P in one projection)."""
+    grad = grad.contiguous()
+    hidden = grad.shape[2]
+    g_recv = torch.empty(recv_shape, dtype=grad.dtype)  # every element written by the kernel
+    g_send = torch.empty(send_shape or (0,), dtype=grad.dtype)
+    gr = _parts(g_recv, hidden)
+    gs, s0 = (gr, 1) if not send_shape else (_parts(g_send, hidden), 0)
+    g_et = torch.empty(mask.shape, dtype=grad.dtype)
+    _backward(grad.numpy(), mask.numpy(), sender.numpy(), k, gr, gs, s0, g_et.numpy())
+    return g_recv, g_send, g_et
+
+
+_backward_op = torch.library.custom_op("tbench::edge_backward", _backward_impl, mutates_args=())
+
+
+@_backward_op.register_fake
+def _(
+    grad: torch.Tensor, mask: torch.Tensor, sender: torch.Tensor, k: int, recv_shape: list[int], send_shape: list[int]
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    return grad.new_empty(recv_shape), grad.new_empty(send_shape or (0,)), grad.new_empty(mask.shape)
 
 
 def applies(edges: torch.Tensor, *tensors: torch.Tensor) -> bool:

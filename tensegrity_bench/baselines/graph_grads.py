@@ -154,7 +154,7 @@ def graph_actor_backward(
         g_update = torch.cat([_linear_weight_grad(g_pre, lp.v, u_v), g_u_m], dim=1)
         g_w4, g_b4 = mm_mat2_grad(g_folded, u_m, layer.msg2.weight), u_m.t().mv(g_mv)
         g_both, _, g_b1, g_w_e = edge_kernel.run_backward(
-            g_summed, lp.mask, saved.edges, plan.sender.numpy(), plan.k, (*lp.summed.shape[:2], 2 * h), None, True
+            g_summed, lp.mask, saved.edges, plan.sender, plan.k, (*lp.summed.shape[:2], 2 * h), None, True
         )
         g_w_rs = _linear_weight_grad(g_both, lp.v, lp.w_rs)
         g_w1 = torch.cat([g_w_rs[:h], g_w_rs[h:], g_w_e], dim=1)

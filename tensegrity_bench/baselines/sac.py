@@ -59,15 +59,15 @@ class SACConfig:
     snapshot_every: NonNegativeInt = 0  # env steps between policy snapshots (snapshots/policy-STEP.pt); 0: none
     threads: PositiveInt = 2  # torch threads
     device: str = "cpu"  # where the networks train: cpu or cuda[:N] (config.json files before it lack it: cpu)
-    compile: bool = False  # m-sac on the CPU: the update through torch.compile, faster, other bits (compiled)
+    compile: bool = False  # SAC on the CPU: the update through torch.compile, faster, other bits (compiled)
     matmul: Matmul = "blas"  # the CPU's fp32 products on torch's BLAS or on oneDNN (other bits; matmul module)
     tbench_version: str = field(default=__version__)
 
 
 def check_compile(algo: str, device: str) -> None:
-    """ValueError (one line) unless a compiled update runs here: M-SAC, the CPU, a C++ compiler."""
-    if algo != "m-sac" or torch.device(device).type != "cpu":
-        raise ValueError(f"M-SAC's update on the CPU only, got {algo} on {device}")
+    """ValueError (one line) unless a compiled update runs here: SAC (g-sac, m-sac), the CPU, a C++ compiler."""
+    if algo not in ("g-sac", "m-sac") or torch.device(device).type != "cpu":
+        raise ValueError(f"SAC's update (g-sac, m-sac) on the CPU only, got {algo} on {device}")
     if not any(shutil.which(cxx) for cxx in ("g++", "c++", "clang++")):
         raise ValueError("torch.compile's CPU kernels need a C++ compiler (g++ or clang++), none found")
 
@@ -75,14 +75,16 @@ def check_compile(algo: str, device: str) -> None:
 def compiled(
     update: Callable[[tuple[torch.Tensor, ...]], dict[str, torch.Tensor]], config: SACConfig
 ) -> Callable[[tuple[torch.Tensor, ...]], dict[str, torch.Tensor]]:
-    """M-SAC's update through ``torch.compile`` (Inductor, static shapes, its C++ wrapper), compiled at the first call.
+    """The SAC update through ``torch.compile`` (Inductor, static shapes, its C++ wrapper), compiled at the first call.
 
     The Adam steps stay eager between the compiled pieces (``grads.adam_step`` is not traced); the
     noise comes from torch's own generator as in eager mode (Inductor's ``fallback_random``), so a
     compiled run draws the same numbers as an eager one and differs from it only by the fused kernels'
     rounding, which SAC's updates then amplify: a change of numerics, checked by learning
-    (``baselines/v1/learning_check.py``), not by bits. The graph actor is not compiled: its edge block
-    is a numba kernel that ``torch.compile`` cannot trace. Inductor needs a C++ compiler.
+    (``baselines/v1/learning_check.py``), not by bits. G-SAC's update compiles whole because its
+    actor's backward is hand-written too (``graph_grads``); the compiled edge block's numba loops run
+    inside it as the custom ops ``tbench::edge_forward`` and ``tbench::edge_backward``, called as they
+    are. Inductor needs a C++ compiler.
     """
     try:
         check_compile(config.algo, config.device)

@@ -406,11 +406,11 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
     """All figures of ``tbench bench`` (keys as in its --json output).
 
     ``device`` is where the training sides run (every side on the same one); the matmul floor
-    and the policy-file inference are CPU figures whatever it is. M-SAC's compiled update
-    (``SACConfig.compile``, other bits) is a sixth side where it runs (the CPU, a C++ compiler; it
-    compiles in the warm-up), and G-SAC-2 with its products on oneDNN (``SACConfig.matmul``, other
-    bits) a seventh where ``matmul.check`` allows it (the CPU, AVX-512, no rounding to bf16), beside
-    the floor's replay on oneDNN; elsewhere their keys are None.
+    and the policy-file inference are CPU figures whatever it is. M-SAC's and G-SAC-2's compiled
+    updates (``SACConfig.compile``, other bits) are a sixth and a seventh side where they run (the
+    CPU, a C++ compiler; they compile in the warm-up), and G-SAC-2 with its products on oneDNN
+    (``SACConfig.matmul``, other bits) an eighth where ``matmul.check`` allows it (the CPU, AVX-512,
+    no rounding to bf16), beside the floor's replay on oneDNN; elsewhere their keys are None.
     """
     torch.set_num_threads(threads)
     sides: dict[str, Any] = {
@@ -423,6 +423,7 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
     try:
         check_compile("m-sac", device)
         sides["msac_compiled"] = _SACLoop("m-sac", steps, device=device, compile=True)
+        sides["gsac2_compiled"] = _SACLoop("g-sac", steps, device=device, compile=True)
     except ValueError:
         pass
     onednn = _onednn_here()  # the floor's oneDNN replay is a CPU figure whatever the device
@@ -444,6 +445,9 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
     compiled = out.setdefault("msac_compiled_steps_per_s", None)
     out["msac_compiled_vs_sb3_sac"] = None if compiled is None else compiled / out["sb3_sac_steps_per_s"]
     out["msac_compiled_vs_msac"] = None if compiled is None else compiled / out["msac_steps_per_s"]
+    g_compiled = out.setdefault("gsac2_compiled_steps_per_s", None)
+    out["gsac2_compiled_vs_sb3_sac"] = None if g_compiled is None else g_compiled / out["sb3_sac_steps_per_s"]
+    out["gsac2_compiled_vs_gsac2"] = None if g_compiled is None else g_compiled / out["gsac2_steps_per_s"]
     on_dnn = out.setdefault("gsac2_onednn_steps_per_s", None)
     out["gsac2_onednn_vs_sb3_sac"] = None if on_dnn is None else on_dnn / out["sb3_sac_steps_per_s"]
     out["gsac2_onednn_vs_gsac2"] = None if on_dnn is None else on_dnn / out["gsac2_steps_per_s"]

@@ -95,7 +95,7 @@ def bench(
 ) -> None:
     """Training steps/s of G-SAC-2 (fast vs naive actor) and M-SAC vs SB3 SAC, side by side in this run.
 
-    With them M-SAC with --compile and G-SAC-2 with --matmul onednn, where they run. Also one G-SAC-2
+    With them M-SAC and G-SAC-2 with --compile and G-SAC-2 with --matmul onednn, where they run. Also one G-SAC-2
     update against its matmul floor (the update's own matrix products replayed alone at their
     shapes, on torch's BLAS, on numpy's and on oneDNN where it runs), the policy file's single-observation
     inference p50 against its own products alone, both on the CPU, and the G-SAC-2 and M-SAC updates
@@ -141,6 +141,13 @@ def bench(
             "not here (CPU, C++ compiler)"
             if result["msac_compiled_vs_msac"] is None
             else f"{result['msac_compiled_vs_msac']:.2f}x eager M-SAC; other bits",
+        ),
+        (
+            "  G-SAC-2 compiled (--compile) / SB3 SAC",
+            "-" if result["gsac2_compiled_vs_sb3_sac"] is None else f"{result['gsac2_compiled_vs_sb3_sac']:.2f}x",
+            "not here (CPU, C++ compiler)"
+            if result["gsac2_compiled_vs_gsac2"] is None
+            else f"{result['gsac2_compiled_vs_gsac2']:.2f}x eager G-SAC-2; other bits",
         ),
         (
             "  G-SAC-2 on oneDNN (--matmul onednn) / SB3 SAC",

@@ -79,7 +79,8 @@ def train(
         bool,
         typer.Option(
             "--compile",
-            help="M-SAC on the CPU: its update through torch.compile (faster; other bits than eager, see README).",
+            help="SAC (g-sac, m-sac) on the CPU: its update through torch.compile (faster; other bits than eager,"
+            " see README).",
         ),
     ] = False,
     matmul: Annotated[
