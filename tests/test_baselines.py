@@ -96,6 +96,29 @@ def test_edge_sum_equals_its_torch_expression_in_both_layouts(one_projection: bo
         assert torch.equal(edge_kernel.edge_sum(*inputs, edges, w_e, plan.sender, plan.k), fused)
 
 
+OPCHECKS = ("test_schema", "test_faketensor")
+
+
+@pytest.mark.parametrize("one_projection", [True, False])
+def test_edge_kernel_custom_ops_pass_torch_s_op_checks(one_projection: bool) -> None:
+    """The loops as registered for torch.compile: their schema and fake (traced) outputs agree with the real op.
+    (opcheck's AOT-dispatch tests compile and are left to the compiled-update test.)"""
+    gen = torch.Generator().manual_seed(0)
+    batch, nodes, k, hidden = 4, 6, 4, 16
+    recv = torch.randn(batch, nodes, (2 if one_projection else 1) * hidden, generator=gen)
+    send = None if one_projection else torch.randn(batch, nodes, hidden, generator=gen)
+    edges, w_e = torch.randn(batch, nodes * k, 4, generator=gen), torch.randn(hidden, 4, generator=gen)
+    sender = torch.randint(0, nodes, (nodes * k,), generator=gen)
+    for keep_mask in (True, False):
+        args = (recv, send, torch.randn(hidden, generator=gen), edges, w_e, sender, k, keep_mask)
+        torch.library.opcheck(torch.ops.tbench.edge_forward.default, args, test_utils=OPCHECKS)
+    _, mask = torch.ops.tbench.edge_forward(*args[:-1], True)
+    send_shape = [] if send is None else list(send.shape)
+    grad = torch.randn(batch, nodes, hidden, generator=gen)
+    args = (grad, mask, sender, k, list(recv.shape), send_shape)
+    torch.library.opcheck(torch.ops.tbench.edge_backward.default, args, test_utils=OPCHECKS)
+
+
 def test_edge_kernel_takes_the_four_edge_features_it_is_written_for() -> None:
     x = torch.zeros(2, 3, 8)
     with pytest.raises(ValueError, match="takes 4 edge features, got 3"):

@@ -70,3 +70,6 @@ plot check_m_sac_compile.png curves $runs/m-sac-tracking-3bar-s[0-4]-300k baseli
 # The learning check of G-SAC-2's products on oneDNN (issue 21; --matmul onednn): its three 100k-step
 # tracking runs (baselines/v1/checks/) beside the grid's G-SAC-2 seeds 0-4 on the BLAS (300k).
 plot check_g_sac_2_onednn.png curves $runs/g-sac-2-tracking-3bar-s[0-4]-300k baselines/v1/checks/g-sac-2-onednn-tracking-3bar-s[0-2]-100k
+# The learning check of G-SAC-2's compiled update (issue 21; --compile): its three 100k-step tracking
+# runs (baselines/v1/checks/) beside the grid's eager G-SAC-2 seeds 0-4 (300k).
+plot check_g_sac_2_compile.png curves $runs/g-sac-2-tracking-3bar-s[0-4]-300k baselines/v1/checks/g-sac-2-compile-tracking-3bar-s[0-2]-100k

@@ -25,6 +25,10 @@ the torch work of the same process (the rest of the update, another algorithm's 
 bench``) ran 1.2-1.4x slower in the runs measured, for no reliable gain of the update itself on a
 2-core machine.
 
+Both loops are also registered as torch custom ops, ``tbench::edge_forward`` and
+``tbench::edge_backward`` (with their shapes for tracing), which :func:`run_forward` and
+:func:`run_backward` call inside ``torch.compile``: a compiled SAC update runs them as they are.
+
 numba compiles the loops on first use (cached on disk, ``cache=True``); the torch expression
 (``networks._edge_sum``) stays the reference path and is used wherever this one does not apply (no
 numba, not float32 on the CPU).
