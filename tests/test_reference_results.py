@@ -244,9 +244,10 @@ def test_the_learning_check_on_the_committed_runs(
 
 @pytest.mark.parametrize(
     ("name", "reference", "approach", "option"),
-    [  # the committed checks of `tbench train --compile` and `--matmul onednn` (README, issue 21), as the README states
+    [  # the committed checks of `--compile` (M-SAC, G-SAC-2) and `--matmul onednn` (README, issue 21)
         ("m-sac-compile", "M-SAC", "0.334 / 0.375 / 0.333 (mean 0.347)", ("compile", True)),
         ("g-sac-2-onednn", "G-SAC-2", "0.369 / 0.419 / 0.386 (mean 0.391)", ("matmul", "onednn")),
+        ("g-sac-2-compile", "G-SAC-2", "0.386 / 0.417 / 0.372 (mean 0.392)", ("compile", True)),
     ],
 )
 def test_the_committed_numerics_changes_pass_their_learning_checks(
