@@ -221,16 +221,9 @@ _forward_op = torch.library.custom_op("tbench::edge_forward", _forward_impl, mut
 
 
 @_forward_op.register_fake
-def _(
-    recv: torch.Tensor,
-    send: torch.Tensor | None,
-    bias: torch.Tensor | None,
-    edges: torch.Tensor,
-    w_e: torch.Tensor,
-    sender: torch.Tensor,
-    k: int,
-    keep_mask: bool,
-) -> tuple[torch.Tensor, torch.Tensor]:
+def _(recv: torch.Tensor, *args: Any) -> tuple[torch.Tensor, torch.Tensor]:
+    """The outputs' shapes for tracing: S [B, V, d_h] and the mask [B, V k, d_h] (empty unless kept)."""
+    _, _, edges, w_e, _, _, keep_mask = args
     hidden = w_e.shape[0]
     mask = (*edges.shape[:2], hidden) if keep_mask else (0, 0, 0)
     return recv.new_empty((*recv.shape[:2], hidden)), recv.new_empty(mask, dtype=torch.bool)
@@ -316,9 +309,9 @@ _backward_op = torch.library.custom_op("tbench::edge_backward", _backward_impl, 
 
 
 @_backward_op.register_fake
-def _(
-    grad: torch.Tensor, mask: torch.Tensor, sender: torch.Tensor, k: int, recv_shape: list[int], send_shape: list[int]
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def _(grad: torch.Tensor, mask: torch.Tensor, *args: Any) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The outputs' shapes for tracing: dR, dP (empty where R and P are one projection), the per-edge gradient."""
+    _, _, recv_shape, send_shape = args
     return grad.new_empty(recv_shape), grad.new_empty(send_shape or (0,)), grad.new_empty(mask.shape)
 
 
