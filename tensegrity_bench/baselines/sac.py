@@ -253,9 +253,9 @@ class SACAgent:
     ) -> tuple[torch.Tensor, torch.Tensor, Callable[[torch.Tensor, torch.Tensor], list[torch.Tensor]] | None]:
         """The actor's (mu, log sigma) for an update and their backward to its parameter gradients.
 
-        The backward is hand-written for the MLP actor and the fast fused graph actor; None where the
-        graph actor is not (naive, torch-only edge block, a batch below the fold size): the outputs
-        then carry autograd's graph.
+        The backward is hand-written for the MLP actor and the fast fused graph actor; None for a graph
+        actor it does not cover (naive, torch-only edge block, a batch below the fold size), whose
+        outputs then carry autograd's graph.
         """
         actor = self.actor
         if isinstance(actor, MLPActor):
