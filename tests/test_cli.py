@@ -208,6 +208,8 @@ def test_bench_prints_every_figure(monkeypatch: pytest.MonkeyPatch, capsys) -> N
     g_compiled = out["gsac2_compiled_steps_per_s"]
     assert g_compiled > 0 and out["gsac2_compiled_vs_gsac2"] == pytest.approx(g_compiled / out["gsac2_steps_per_s"])
     assert out["gsac2_compiled_vs_sb3_sac"] == pytest.approx(g_compiled / out["sb3_sac_steps_per_s"])
+    on_floor = out["gsac2_compiled_update_ms"] / out["gsac2_matmul_floor_ms"]
+    assert out["gsac2_compiled_update_vs_floor"] == pytest.approx(on_floor)
     onednn = ("gsac2_onednn_steps_per_s", "gsac2_onednn_vs_sb3_sac", "gsac2_onednn_vs_gsac2")
     onednn += ("gsac2_matmul_floor_onednn_ms", "gsac2_floor_blas_vs_onednn", "gsac2_vs_sb3_sac_at_floor_onednn")
     if training._onednn_here():  # an AVX-512 CPU: the seventh side and the floor on oneDNN
@@ -223,15 +225,17 @@ def test_bench_prints_every_figure(monkeypatch: pytest.MonkeyPatch, capsys) -> N
     assert f"{out['gsac2_vs_sb3_sac_at_floor']:.2f}x" in table and f"{out['inference_p50_us']:.0f} us" in table
     assert f"{out['msac_compiled_vs_msac']:.2f}x eager M-SAC" in table
     assert f"{out['gsac2_compiled_vs_gsac2']:.2f}x eager G-SAC-2" in table
+    assert f"{out['gsac2_compiled_update_ms']:.2f} ms; other bits" in table
     if out["gsac2_onednn_vs_gsac2"] is not None:
         assert f"{out['gsac2_onednn_vs_gsac2']:.2f}x on the BLAS" in table
     absent = dict(out, msac_compiled_steps_per_s=None, msac_compiled_vs_sb3_sac=None, msac_compiled_vs_msac=None)
     absent.update(gsac2_compiled_steps_per_s=None, gsac2_compiled_vs_sb3_sac=None, gsac2_compiled_vs_gsac2=None)
+    absent.update(gsac2_compiled_update_ms=None, gsac2_compiled_update_vs_floor=None)
     absent.update(dict.fromkeys(onednn))
     monkeypatch.setattr(training, "measure", lambda *args: absent)
     assert run_cli(["bench"], monkeypatch) == 0
     table = capsys.readouterr().out
-    assert table.count("not here (CPU, C++ compiler)") == 2 and "not here (needs AVX-512)" in table
+    assert table.count("not here (CPU, C++ compiler)") == 3 and "not here (needs AVX-512)" in table
     assert out["machine"]["cores"] >= 1 and out["machine"]["cpu"] and out["device"] == "cpu"
     assert run_cli(["bench", "--steps", "0"], monkeypatch) == 2
     assert "--steps and --threads must be >= 1" in capsys.readouterr().err

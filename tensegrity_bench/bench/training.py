@@ -15,7 +15,9 @@ recorded at the dispatcher with their shapes, strides and dtypes) is replayed on
 floor is the sum of their median times, so ``gsac2_update_vs_floor`` = measured update time / the
 time this machine's GEMM kernels need for the same products alone. The same products timed as they
 run inside updates (``gsac2_matmul_in_update_ms``) split that ratio: how much of the gap is the
-products themselves running slower amid the update's other work, and how much is that other work.
+products themselves running slower amid the update's other work, and how much is that other work. Where
+``--compile`` runs, the compiled update is timed beside the eager one (blocks taken in turn, the
+same batches) against the same floor (``gsac2_compiled_update_vs_floor``).
 
 The same floor bounds the SB3 goal: a G-SAC-2 step costs at least its env step (``env_step_ms``,
 timed inside the G-SAC-2 loop: ``step`` and any ``reset``) plus its update's products, so
@@ -230,21 +232,30 @@ def _random_transitions(env: gym.Env) -> ReplayBuffer:
     return buffer
 
 
-def _update_floor(steps: int, threads: int, onednn: bool) -> dict[str, Any]:
+def _update_floor(steps: int, threads: int, onednn: bool, compiled: bool) -> dict[str, Any]:
     """One G-SAC-2 update's measured time against the time of its own matrix products alone
-    (``onednn``: also replayed on oneDNN)."""
+    (``onednn``: also replayed on oneDNN; ``compiled``: the compiled update timed too, in blocks
+    taken in turn with the eager one on the same batches, against the same floor)."""
     env = gym.make(ENV_ID, bars=3)
     agent = SACAgent(SACConfig(algo="g-sac"), env)
+    agents = {"eager": agent}
+    if compiled:
+        agents["compiled"] = SACAgent(SACConfig(algo="g-sac", compile=True), env)
     buffer = _random_transitions(env)
     rng = np.random.default_rng(0)
     batches = [buffer.sample(128, rng) for _ in range(steps)]
-    for batch in batches[:20]:
-        agent.update(batch)
-    times = []
-    for batch in batches:
-        start = time.perf_counter()
-        agent.update(batch)
-        times.append(time.perf_counter() - start)
+    for each in agents.values():  # the compiled one compiles here
+        for batch in batches[:20]:
+            each.update(batch)
+    times: dict[str, list[float]] = {name: [] for name in agents}
+    block = max(1, steps // ROUNDS)
+    for k, first in enumerate(range(0, steps, block)):
+        for name in list(agents)[k % len(agents) :] + list(agents)[: k % len(agents)]:
+            for batch in batches[first : first + block]:
+                start = time.perf_counter()
+                agents[name].update(batch)
+                times[name].append(time.perf_counter() - start)
+    del agents
     in_place = []  # each update's matmul seconds, timed as they ran
     for batch in batches[: max(10, steps // 10)]:
         with _RecordMatmuls() as record:
@@ -253,7 +264,13 @@ def _update_floor(steps: int, threads: int, onednn: bool) -> dict[str, Any]:
     samples = max(20, steps // 10)  # timed replays of each product
     floor = _replay(record.calls, samples)
     flop = sum(_matmul_flop(func, args) for func, args, _ in record.calls)
-    update = median(times)
+    update = median(times["eager"])
+    on_compiled = dict.fromkeys(("gsac2_compiled_update_ms", "gsac2_compiled_update_vs_floor"))
+    if compiled:
+        on_compiled = {
+            "gsac2_compiled_update_ms": 1e3 * median(times["compiled"]),
+            "gsac2_compiled_update_vs_floor": median(times["compiled"]) / floor,
+        }
     # what bf16 matmuls would buy (the update does not use them: they change the numerics)
     bf16 = [(func, tuple(_bf16(a) for a in args), kwargs) for func, args, kwargs in record.calls]
     floor_bf16 = _replay(bf16, samples)
@@ -281,6 +298,7 @@ def _update_floor(steps: int, threads: int, onednn: bool) -> dict[str, Any]:
         "gsac2_matmul_floor_numpy_ms": 1e3 * floor_numpy,
         "gsac2_floor_torch_vs_numpy": floor / floor_numpy,
         **on_onednn,
+        **on_compiled,
         **_blas_names(),
     }
 
@@ -426,13 +444,18 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
         sides["gsac2_compiled"] = _SACLoop("g-sac", steps, device=device, compile=True)
     except ValueError:
         pass
+    try:  # the floor's compiled update is a CPU figure whatever the device
+        check_compile("g-sac", "cpu")
+        compiled_here = True
+    except ValueError:
+        compiled_here = False
     onednn = _onednn_here()  # the floor's oneDNN replay is a CPU figure whatever the device
     if device == "cpu" and onednn:
         sides["gsac2_onednn"] = _SACLoop("g-sac", steps, products="onednn")
     out: dict[str, Any] = {f"{name}_steps_per_s": rate for name, rate in _interleaved(sides, steps).items()}
     out["env_step_ms"] = 1e3 * sides["gsac2"].env_seconds / steps
     del sides
-    out.update(_update_floor(steps, threads, onednn))
+    out.update(_update_floor(steps, threads, onednn, compiled_here))
     out.update(_vs_autograd("g-sac", "gsac2", max(20, steps // 5), device))
     out.update(_vs_autograd("m-sac", "msac", steps, device))
     torch.set_num_threads(1)

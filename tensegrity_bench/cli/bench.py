@@ -164,6 +164,15 @@ def bench(
         ),
         ("  ratio update / matmul floor", f"{result['gsac2_update_vs_floor']:.2f}x", "<= 1.5x"),
         (
+            "  the compiled update (--compile) / floor",
+            "-"
+            if result["gsac2_compiled_update_vs_floor"] is None
+            else f"{result['gsac2_compiled_update_vs_floor']:.2f}x",
+            "not here (CPU, C++ compiler)"
+            if result["gsac2_compiled_update_ms"] is None
+            else f"{result['gsac2_compiled_update_ms']:.2f} ms; other bits",
+        ),
+        (
             "  the same matmuls inside updates",
             f"{result['gsac2_matmul_in_update_ms']:.2f} ms",
             f"{result['gsac2_matmul_in_update_vs_floor']:.2f}x their time alone",
