@@ -83,6 +83,39 @@ def clamp_backward(grad: torch.Tensor, raw: torch.Tensor) -> torch.Tensor:
     return torch.where(inside, grad, torch.zeros((), dtype=grad.dtype, device=grad.device))
 
 
+def _col_major(m: torch.Tensor) -> bool:
+    return m.stride(0) == 1 and m.stride(1) == m.size(0)
+
+
+def mm_mat1_grad(grad: torch.Tensor, mat1: torch.Tensor, mat2: torch.Tensor) -> torch.Tensor:
+    """d mat1 of ``mat1 @ mat2`` from d output, as autograd's ``mm_mat1_backward`` forms it.
+
+    Column-major (a product on the transposed views) where ``mat1`` was, row-major otherwise;
+    :func:`mm_mat2_grad` likewise for ``mat2``.
+    """
+    return mat2.mm(grad.t()).t() if _col_major(mat1) else grad.mm(mat2.t())
+
+
+def mm_mat2_grad(grad: torch.Tensor, mat1: torch.Tensor, mat2: torch.Tensor) -> torch.Tensor:
+    """d mat2 of ``mat1 @ mat2`` from d output, as autograd's ``mm_mat2_backward`` forms it."""
+    return grad.t().mm(mat1).t() if _col_major(mat2) else mat1.t().mm(grad)
+
+
+def linear_input_grad(grad: torch.Tensor, x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """d x of ``F.linear(x, weight[, bias])`` for a contiguous [..., in] ``x`` (a product of its 2-D view)."""
+    return mm_mat1_grad(grad.reshape(-1, grad.shape[-1]), x.reshape(-1, x.shape[-1]), weight.t()).view(x.shape)
+
+
+def linear_weight_grad(grad: torch.Tensor, x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """d weight of ``F.linear(x, weight[, bias])``, as :func:`linear_input_grad`."""
+    return mm_mat2_grad(grad.reshape(-1, grad.shape[-1]), x.reshape(-1, x.shape[-1]), weight.t()).t()
+
+
+def bias_grad(grad: torch.Tensor) -> torch.Tensor:
+    """The reduction autograd's engine runs for a bias broadcast over a linear layer's rows (sum_to)."""
+    return grad.reshape(-1, grad.shape[-1]).sum(0, keepdim=True).view(grad.shape[-1])
+
+
 class CriticPass(NamedTuple):
     """The twin critic's input (expanded per head) and hidden activations, kept for the backward."""
 
@@ -147,12 +180,12 @@ def mlp_actor_backward(
     actor: MLPActor, grad_mu: torch.Tensor, grad_log_std: torch.Tensor, saved: ActorPass
 ) -> list[torch.Tensor]:
     """Parameter gradients in ``actor.parameters()`` order from those of (mu, clamped log_std)."""
-    _, l2, l3 = _linears(actor)
+    l1, l2, l3 = _linears(actor)
     g3 = torch.cat([grad_mu, clamp_backward(grad_log_std, saved.raw_log_std)], dim=-1)
-    g2 = aten.threshold_backward(g3.mm(l3.weight), saved.h2, 0)
-    g1 = aten.threshold_backward(g2.mm(l2.weight), saved.h1, 0)
-    # addmm's weight gradient for a transposed weight is grad^T @ input (autograd's column-major case)
-    return [t for g, x in ((g1, saved.x), (g2, saved.h1), (g3, saved.h2)) for t in (g.t().mm(x), g.sum(0))]
+    g2 = aten.threshold_backward(linear_input_grad(g3, saved.h2, l3.weight), saved.h2, 0)
+    g1 = aten.threshold_backward(linear_input_grad(g2, saved.h1, l2.weight), saved.h1, 0)
+    layers = ((g1, saved.x, l1), (g2, saved.h1, l2), (g3, saved.h2, l3))
+    return [t for g, x, lin in layers for t in (linear_weight_grad(g, x, lin.weight), bias_grad(g))]
 
 
 @torch.compiler.disable  # a compiled update (sac.compiled) runs it eagerly between its pieces

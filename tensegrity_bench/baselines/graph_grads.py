@@ -3,11 +3,12 @@
 :func:`graph_actor_forward` runs the kernels ``GraphActor.planned`` runs (batch >= FOLD_MIN_BATCH,
 fused edge block) and keeps what the backward needs; :func:`graph_actor_backward` runs the kernels
 autograd's derivative formulas run for that graph. Every matrix product goes through
-:func:`mm_grads`, which picks the operand layouts the way autograd's ``mm_mat1_backward`` and
-``mm_mat2_backward`` do from the forward operands' strides, so each gradient is the same kernel on
-the same layout. No gradient here has more than two contributions, so the order in which autograd's
-engine adds them cannot change a bit; :meth:`SACAgent.update` gives the bits of the autograd
-:meth:`SACAgent.update_reference` (tests compare parameters and optimizer states after many updates).
+``grads.mm_mat1_grad`` / ``grads.mm_mat2_grad``, which pick the operand layouts the way autograd's
+``mm_mat1_backward`` and ``mm_mat2_backward`` do from the forward operands' strides, so each
+gradient is the same kernel on the same layout. No gradient here has more than two contributions,
+so the order in which autograd's engine adds them cannot change a bit; :meth:`SACAgent.update`
+gives the bits of the autograd :meth:`SACAgent.update_reference` (tests compare parameters and
+optimizer states after many updates).
 
 Where the fast fused path does not run (no numba, a batch below FOLD_MIN_BATCH, another dtype or
 device), :func:`applies` is False and the update keeps the actor on autograd.
@@ -21,7 +22,15 @@ import torch
 from torch.nn import functional as F
 
 from tensegrity_bench.baselines import edge_kernel
-from tensegrity_bench.baselines.grads import aten, clamp_backward
+from tensegrity_bench.baselines.grads import (
+    aten,
+    bias_grad,
+    clamp_backward,
+    linear_input_grad,
+    linear_weight_grad,
+    mm_mat1_grad,
+    mm_mat2_grad,
+)
 from tensegrity_bench.baselines.networks import FOLD_MIN_BATCH, LOG_STD_MAX, LOG_STD_MIN, GraphActor, GraphPlan
 
 
@@ -29,39 +38,6 @@ def applies(actor: GraphActor, nodes: torch.Tensor, edges: torch.Tensor) -> bool
     """Whether the hand-written backward covers this actor on these inputs (fast, fused, a batch to fold)."""
     fits = actor.fast and actor.fused and nodes.shape[0] >= FOLD_MIN_BATCH
     return fits and edge_kernel.applies(edges, nodes, actor.head1.weight)
-
-
-def _col_major(m: torch.Tensor) -> bool:
-    return m.stride(0) == 1 and m.stride(1) == m.size(0)
-
-
-def mm_mat1_grad(grad: torch.Tensor, mat1: torch.Tensor, mat2: torch.Tensor) -> torch.Tensor:
-    """d mat1 of ``mat1 @ mat2`` from d output, as autograd's ``mm_mat1_backward`` forms it.
-
-    Column-major (a product on the transposed views) where ``mat1`` was, row-major otherwise;
-    :func:`mm_mat2_grad` likewise for ``mat2``.
-    """
-    return mat2.mm(grad.t()).t() if _col_major(mat1) else grad.mm(mat2.t())
-
-
-def mm_mat2_grad(grad: torch.Tensor, mat1: torch.Tensor, mat2: torch.Tensor) -> torch.Tensor:
-    """d mat2 of ``mat1 @ mat2`` from d output, as autograd's ``mm_mat2_backward`` forms it."""
-    return grad.t().mm(mat1).t() if _col_major(mat2) else mat1.t().mm(grad)
-
-
-def _linear_input_grad(grad: torch.Tensor, x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-    """d x of ``F.linear(x, weight[, bias])`` for a contiguous [..., in] ``x`` (a product of its 2-D view)."""
-    return mm_mat1_grad(grad.reshape(-1, grad.shape[-1]), x.reshape(-1, x.shape[-1]), weight.t()).view(x.shape)
-
-
-def _linear_weight_grad(grad: torch.Tensor, x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-    """d weight of ``F.linear(x, weight[, bias])``, as :func:`_linear_input_grad`."""
-    return mm_mat2_grad(grad.reshape(-1, grad.shape[-1]), x.reshape(-1, x.shape[-1]), weight.t()).t()
-
-
-def _bias_grad(grad: torch.Tensor) -> torch.Tensor:
-    """The reduction autograd's engine runs for a bias broadcast over a linear layer's rows (sum_to)."""
-    return grad.reshape(-1, grad.shape[-1]).sum(0, keepdim=True).view(grad.shape[-1])
 
 
 class LayerPass(NamedTuple):
@@ -127,38 +103,38 @@ def graph_actor_backward(
     g_mu[..., 0] = grad_mu
     g_ls[..., 1] = clamp_backward(grad_log_std, out[..., 1])
     g_out = g_mu + g_ls
-    g_hid = _linear_input_grad(g_out, saved.hid, actor.head2.weight)
-    head2 = [_linear_weight_grad(g_out, saved.hid, actor.head2.weight), _bias_grad(g_out)]
+    g_hid = linear_input_grad(g_out, saved.hid, actor.head2.weight)
+    head2 = [linear_weight_grad(g_out, saved.hid, actor.head2.weight), bias_grad(g_out)]
     g_pre = aten.threshold_backward(g_hid, saved.hid, 0)
     w_src, w_dst, w_e = actor.head1.weight.split([actor.hidden, actor.hidden, saved.e_head.shape[-1]], dim=1)
     g_w_head = [
-        _linear_weight_grad(g_pre, x, w) for x, w in ((saved.v_src, w_src), (saved.v_dst, w_dst), (saved.e_head, w_e))
+        linear_weight_grad(g_pre, x, w) for x, w in ((saved.v_src, w_src), (saved.v_dst, w_dst), (saved.e_head, w_e))
     ]
-    head1 = [torch.cat(g_w_head, dim=1), _bias_grad(g_pre)]
+    head1 = [torch.cat(g_w_head, dim=1), bias_grad(g_pre)]
     # the two index_selects' gradients (zeros.index_add_ each), then their sum; not one buffer, which
     # would add a node's repeated contributions in another order
     v_out = saved.layers[-1].out
-    g_v = torch.zeros_like(v_out).index_add_(1, plan.head_src, _linear_input_grad(g_pre, saved.v_src, w_src))
-    g_v = g_v + torch.zeros_like(v_out).index_add_(1, plan.head_dst, _linear_input_grad(g_pre, saved.v_dst, w_dst))
+    g_v = torch.zeros_like(v_out).index_add_(1, plan.head_src, linear_input_grad(g_pre, saved.v_src, w_src))
+    g_v = g_v + torch.zeros_like(v_out).index_add_(1, plan.head_dst, linear_input_grad(g_pre, saved.v_dst, w_dst))
     layer_grads: list[list[torch.Tensor]] = []
     for index in reversed(range(len(actor.layers))):
         layer, lp = actor.layers[index], saved.layers[index]
         d, h = layer.d_v, layer.msg1.bias.shape[0]
         g_pre = aten.threshold_backward(g_v, lp.out, 0)
-        g_summed = _linear_input_grad(g_pre, lp.summed, lp.folded)
-        g_folded = _linear_weight_grad(g_pre, lp.summed, lp.folded)
+        g_summed = linear_input_grad(g_pre, lp.summed, lp.folded)
+        g_folded = linear_weight_grad(g_pre, lp.summed, lp.folded)
         u_v, u_m = layer.update.weight.split([d, h], dim=1)
-        g_bias = _bias_grad(g_pre)
+        g_bias = bias_grad(g_pre)
         g_mv = g_bias * plan.k  # through bias = b_f + k U_m b4 (a matrix-vector product)
         g_u_m = mm_mat1_grad(g_folded, u_m, layer.msg2.weight) + g_mv.outer(layer.msg2.bias)
-        g_update = torch.cat([_linear_weight_grad(g_pre, lp.v, u_v), g_u_m], dim=1)
+        g_update = torch.cat([linear_weight_grad(g_pre, lp.v, u_v), g_u_m], dim=1)
         g_w4, g_b4 = mm_mat2_grad(g_folded, u_m, layer.msg2.weight), u_m.t().mv(g_mv)
         g_both, _, g_b1, g_w_e = edge_kernel.run_backward(
             g_summed, lp.mask, saved.edges, plan.sender, plan.k, (*lp.summed.shape[:2], 2 * h), None, True
         )
-        g_w_rs = _linear_weight_grad(g_both, lp.v, lp.w_rs)
+        g_w_rs = linear_weight_grad(g_both, lp.v, lp.w_rs)
         g_w1 = torch.cat([g_w_rs[:h], g_w_rs[h:], g_w_e], dim=1)
         layer_grads.append([g_w1, g_b1, g_w4, g_b4, g_update, g_bias])  # type: ignore[list-item]  # g_b1 is wanted
         if index > 0:  # the first layer's input is the observation's: no gradient
-            g_v = _linear_input_grad(g_both, lp.v, lp.w_rs) + _linear_input_grad(g_pre, lp.v, u_v)
+            g_v = linear_input_grad(g_both, lp.v, lp.w_rs) + linear_input_grad(g_pre, lp.v, u_v)
     return [g for grads in reversed(layer_grads) for g in grads] + head1 + head2
