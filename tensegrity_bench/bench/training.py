@@ -146,11 +146,15 @@ def _interleaved(sides: dict[str, Any], steps: int) -> dict[str, float]:
     machine's speed (these VMs swing by 2x within minutes) falls on every side alike.
     """
     blocks = [steps // ROUNDS + (k < steps % ROUNDS) for k in range(ROUNDS)]
-    names = list(sides)
     for k, n in enumerate(b for b in blocks if b):
-        for name in names[k % len(names) :] + names[: k % len(names)]:
+        for name in _in_turn(list(sides), k):
             sides[name].run(n)
     return {name: steps / side.seconds for name, side in sides.items()}
+
+
+def _in_turn(names: list[str], k: int) -> list[str]:
+    """``names`` rotated by ``k``: round k's order, so that each goes first in turn."""
+    return names[k % len(names) :] + names[: k % len(names)]
 
 
 MATMULS = {"mm", "addmm", "bmm", "baddbmm"}  # aten ops (overload packet names) counted as matrix products
@@ -250,7 +254,7 @@ def _update_floor(steps: int, threads: int, onednn: bool, compiled: bool) -> dic
     times: dict[str, list[float]] = {name: [] for name in agents}
     block = max(1, steps // ROUNDS)
     for k, first in enumerate(range(0, steps, block)):
-        for name in list(agents)[k % len(agents) :] + list(agents)[: k % len(agents)]:
+        for name in _in_turn(list(agents), k):
             for batch in batches[first : first + block]:
                 start = time.perf_counter()
                 agents[name].update(batch)
@@ -301,6 +305,15 @@ def _update_floor(steps: int, threads: int, onednn: bool, compiled: bool) -> dic
         **on_compiled,
         **_blas_names(),
     }
+
+
+def _compiles(device: str) -> bool:
+    """Whether ``check_compile`` lets the SAC update compile on ``device`` here."""
+    try:
+        check_compile("g-sac", device)
+    except ValueError:
+        return False
+    return True
 
 
 def _onednn_here() -> bool:
@@ -438,24 +451,16 @@ def measure(steps: int = 500, threads: int = 2, device: str = "cpu") -> dict[str
         "msac": _SACLoop("m-sac", steps, device=device),
         "sb3_sac": _SB3Loop(device),
     }
-    try:
-        check_compile("m-sac", device)
+    if _compiles(device):
         sides["msac_compiled"] = _SACLoop("m-sac", steps, device=device, compile=True)
         sides["gsac2_compiled"] = _SACLoop("g-sac", steps, device=device, compile=True)
-    except ValueError:
-        pass
-    try:  # the floor's compiled update is a CPU figure whatever the device
-        check_compile("g-sac", "cpu")
-        compiled_here = True
-    except ValueError:
-        compiled_here = False
     onednn = _onednn_here()  # the floor's oneDNN replay is a CPU figure whatever the device
     if device == "cpu" and onednn:
         sides["gsac2_onednn"] = _SACLoop("g-sac", steps, products="onednn")
     out: dict[str, Any] = {f"{name}_steps_per_s": rate for name, rate in _interleaved(sides, steps).items()}
     out["env_step_ms"] = 1e3 * sides["gsac2"].env_seconds / steps
     del sides
-    out.update(_update_floor(steps, threads, onednn, compiled_here))
+    out.update(_update_floor(steps, threads, onednn, _compiles("cpu")))  # a CPU figure, as the floor
     out.update(_vs_autograd("g-sac", "gsac2", max(20, steps // 5), device))
     out.update(_vs_autograd("m-sac", "msac", steps, device))
     torch.set_num_threads(1)
